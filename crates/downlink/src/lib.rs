@@ -1,0 +1,1 @@
+//! rsma-downlink (placeholder; see docs/MODEL.md).

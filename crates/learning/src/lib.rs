@@ -1,0 +1,1 @@
+//! rsma-learning (placeholder; see docs/MODEL.md).

@@ -1,0 +1,1 @@
+//! rsma-platoon (placeholder; see docs/MODEL.md).

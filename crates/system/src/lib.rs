@@ -1,0 +1,1 @@
+//! rsma-system (placeholder; see docs/MODEL.md).
