@@ -1,1 +1,10 @@
-//! rsma-system (placeholder; see docs/MODEL.md).
+//! `rsma-system`: the coupled system of the paper (section "Block Coordinate Descent Framework",
+//! Algorithm 1): the downlink (`rsma-downlink`) and the platoon (`rsma-platoon`) solved in turn,
+//! coupled through the vehicle positions (eq 13), the CSIT error (eq 12) and the communication
+//! term of the control cost (eq 31), with federated learning (`rsma-learning`) on top.
+
+pub mod bcd;
+pub mod config;
+pub mod coupling;
+
+pub use config::{Config, ConfigError, SchemeName};

@@ -1,0 +1,340 @@
+//! Block coordinate descent over the downlink and the platoon (paper Algorithm 1, eqs 19-21).
+//!
+//! The two blocks are abstract here ([`DownlinkBlock`], [`PlatoonBlock`]) so that the driver's
+//! logic is tested on its own and the coupled system plugs in the real solvers.
+//!
+//! The objective that the driver tracks is (19a) evaluated on the reduced problem: for a
+//! trajectory z, the downlink block is re-solved on the channels and CSIT errors that z implies,
+//! so every point the driver reports is a consistent (z, P) pair that satisfies the constraints
+//! (19b)-(19f) on its own channels:
+//!
+//! `F(z) = Q_t * latency_slots(z) + Q_h * sum_k sum_t Gamma-hat_k(t) + J_platoon(z)`.
+//!
+//! Neither block is an exact minimiser (SCA and receding-horizon MPC are local methods), so a
+//! plain BCD could increase F. The driver therefore accepts a new trajectory only when F does
+//! not increase (a safeguarded BCD); a rejected proposal is recorded and ends the iteration,
+//! since both blocks are deterministic and would propose it again. F is thus non-increasing by
+//! construction, and every rejection is visible in the log.
+
+use std::fmt;
+
+use crate::coupling::Trajectory;
+
+/// What the driver needs from a downlink solve on a fixed trajectory (sub-problem 20).
+#[derive(Debug, Clone, PartialEq)]
+pub struct DownlinkValue {
+    /// Slot index (1-based) in which the model is complete, `None` when never within T.
+    pub latency_slots: Option<usize>,
+    /// sum_k sum_t Gamma-hat_k(t), in units of the noise power.
+    pub csit_penalty: f64,
+    /// w_k(j) of eq 31 for the platoon block, `[vehicle][step]`, the LV's row zero.
+    pub comm_weights: Vec<Vec<f64>>,
+}
+
+/// What the driver needs from a platoon solve with fixed precoders (sub-problem 21).
+#[derive(Debug, Clone, PartialEq)]
+pub struct PlatoonValue {
+    pub trajectory: Trajectory,
+    /// The platoon terms of (19a): tracking, input and input-rate costs (without the
+    /// communication term, which the downlink value carries as `csit_penalty`).
+    pub control_cost: f64,
+}
+
+pub trait DownlinkBlock {
+    type Plan;
+    type Error: fmt::Display;
+    fn solve(
+        &mut self,
+        trajectory: &Trajectory,
+    ) -> Result<(Self::Plan, DownlinkValue), Self::Error>;
+}
+
+pub trait PlatoonBlock {
+    type Run;
+    type Error: fmt::Display;
+    /// `comm_weights = None` is the stand-alone controller (BCD initialisation).
+    fn solve(
+        &mut self,
+        comm_weights: Option<&[Vec<f64>]>,
+    ) -> Result<(Self::Run, PlatoonValue), Self::Error>;
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BcdSettings {
+    /// N_c of Algorithm 1.
+    pub max_iterations: usize,
+    /// Stop when |F_n - F_{n-1}| <= tolerance * |F_{n-1}|.
+    pub tolerance: f64,
+    pub q_t: f64,
+    pub q_h: f64,
+    /// false: the platoon never sees the downlink (the blocks run once each).
+    pub coupling: bool,
+}
+
+/// One BCD iterate (the paper's Fig 9 plots `objective` and `gap` against `iteration`).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct BcdIterate {
+    /// 0 = initialisation (stand-alone platoon, then the downlink on its trajectory).
+    pub iteration: usize,
+    /// F of the proposal (infinite when the model is not delivered within T).
+    pub objective: f64,
+    pub latency_slots: Option<usize>,
+    pub csit_penalty: f64,
+    pub control_cost: f64,
+    /// Whether the proposal became the new iterate.
+    pub accepted: bool,
+    /// |F_n - F_{n-1}| of the accepted sequence (0 for a rejected proposal).
+    pub gap: f64,
+}
+
+#[derive(Debug)]
+pub struct BcdOutcome<P, R> {
+    pub plan: P,
+    pub run: R,
+    pub downlink: DownlinkValue,
+    pub platoon: PlatoonValue,
+    pub objective: f64,
+    pub log: Vec<BcdIterate>,
+    /// Iterations performed (proposals evaluated after the initialisation).
+    pub iterations: usize,
+    pub converged: bool,
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum BcdError {
+    #[error("downlink block failed at BCD iteration {iteration}: {message}")]
+    Downlink { iteration: usize, message: String },
+    #[error("platoon block failed at BCD iteration {iteration}: {message}")]
+    Platoon { iteration: usize, message: String },
+}
+
+/// F of (19a) on the reduced problem.
+pub fn objective(settings: &BcdSettings, d: &DownlinkValue, p: &PlatoonValue) -> f64 {
+    match d.latency_slots {
+        Some(n) => settings.q_t * n as f64 + settings.q_h * d.csit_penalty + p.control_cost,
+        None => f64::INFINITY,
+    }
+}
+
+/// Runs Algorithm 1 with the safeguard described in the module documentation.
+pub fn run_bcd<D: DownlinkBlock, Pl: PlatoonBlock>(
+    downlink: &mut D,
+    platoon: &mut Pl,
+    settings: &BcdSettings,
+    mut on_iterate: impl FnMut(&BcdIterate),
+) -> Result<BcdOutcome<D::Plan, Pl::Run>, BcdError> {
+    let (mut run, mut pv) = platoon.solve(None).map_err(|e| BcdError::Platoon {
+        iteration: 0,
+        message: e.to_string(),
+    })?;
+    let (mut plan, mut dv) = downlink
+        .solve(&pv.trajectory)
+        .map_err(|e| BcdError::Downlink {
+            iteration: 0,
+            message: e.to_string(),
+        })?;
+    let mut f = objective(settings, &dv, &pv);
+    let first = BcdIterate {
+        iteration: 0,
+        objective: f,
+        latency_slots: dv.latency_slots,
+        csit_penalty: dv.csit_penalty,
+        control_cost: pv.control_cost,
+        accepted: true,
+        gap: 0.0,
+    };
+    on_iterate(&first);
+    let mut log = vec![first];
+    let mut iterations = 0;
+    let mut converged = !settings.coupling;
+    if settings.coupling {
+        for n in 1..=settings.max_iterations {
+            iterations = n;
+            let (new_run, new_pv) =
+                platoon
+                    .solve(Some(&dv.comm_weights))
+                    .map_err(|e| BcdError::Platoon {
+                        iteration: n,
+                        message: e.to_string(),
+                    })?;
+            let (new_plan, new_dv) =
+                downlink
+                    .solve(&new_pv.trajectory)
+                    .map_err(|e| BcdError::Downlink {
+                        iteration: n,
+                        message: e.to_string(),
+                    })?;
+            let new_f = objective(settings, &new_dv, &new_pv);
+            let accepted = new_f <= f;
+            let gap = if accepted { (f - new_f).abs() } else { 0.0 };
+            let it = BcdIterate {
+                iteration: n,
+                objective: new_f,
+                latency_slots: new_dv.latency_slots,
+                csit_penalty: new_dv.csit_penalty,
+                control_cost: new_pv.control_cost,
+                accepted,
+                gap: if gap.is_nan() { 0.0 } else { gap },
+            };
+            on_iterate(&it);
+            log.push(it);
+            if !accepted {
+                converged = true;
+                break;
+            }
+            let small = f.is_finite() && gap <= settings.tolerance * f.abs().max(f64::MIN_POSITIVE);
+            // The same weights again would give the same proposal: both blocks are deterministic.
+            let fixed_point = new_dv.comm_weights == dv.comm_weights;
+            run = new_run;
+            pv = new_pv;
+            plan = new_plan;
+            dv = new_dv;
+            f = new_f;
+            if small || fixed_point {
+                converged = true;
+                break;
+            }
+        }
+    }
+    Ok(BcdOutcome {
+        plan,
+        run,
+        downlink: dv,
+        platoon: pv,
+        objective: f,
+        log,
+        iterations,
+        converged,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A toy coupled problem: the platoon "trajectory" is one scalar x per step that the
+    /// controller drives towards its reference 1 but is pulled towards 0 by the communication
+    /// weight; the downlink's latency grows with x and its weights shrink with latency.
+    struct ToyPlatoon {
+        calls: usize,
+        bad_after: Option<usize>,
+    }
+    struct ToyDownlink;
+
+    fn traj(x: f64) -> Trajectory {
+        Trajectory {
+            dt: 0.05,
+            states: vec![vec![[0.0; 4]], vec![[x, 0.0, 0.0, 0.0]]],
+            inputs: vec![vec![], vec![]],
+        }
+    }
+
+    impl PlatoonBlock for ToyPlatoon {
+        type Run = f64;
+        type Error = String;
+        fn solve(&mut self, w: Option<&[Vec<f64>]>) -> Result<(f64, PlatoonValue), String> {
+            self.calls += 1;
+            let w = w.map_or(0.0, |w| w[1][0]);
+            // argmin (x-1)^2 + w x^2
+            let mut x = 1.0 / (1.0 + w);
+            if self.bad_after.is_some_and(|n| self.calls > n) {
+                x = 5.0; // a poor local solution
+            }
+            Ok((
+                x,
+                PlatoonValue {
+                    trajectory: traj(x),
+                    control_cost: (x - 1.0).powi(2),
+                },
+            ))
+        }
+    }
+
+    impl DownlinkBlock for ToyDownlink {
+        type Plan = ();
+        type Error = String;
+        fn solve(&mut self, t: &Trajectory) -> Result<((), DownlinkValue), String> {
+            let x = t.states[1][0][0];
+            Ok((
+                (),
+                DownlinkValue {
+                    latency_slots: Some(10),
+                    csit_penalty: x * x,
+                    comm_weights: vec![vec![0.0], vec![1.0]],
+                },
+            ))
+        }
+    }
+
+    fn settings() -> BcdSettings {
+        BcdSettings {
+            max_iterations: 10,
+            tolerance: 1e-9,
+            q_t: 1.0,
+            q_h: 1.0,
+            coupling: true,
+        }
+    }
+
+    #[test]
+    fn objective_never_increases_and_reaches_the_joint_optimum() {
+        let mut p = ToyPlatoon {
+            calls: 0,
+            bad_after: None,
+        };
+        let out = run_bcd(&mut ToyDownlink, &mut p, &settings(), |_| {}).unwrap();
+        let accepted: Vec<f64> = out
+            .log
+            .iter()
+            .filter(|i| i.accepted)
+            .map(|i| i.objective)
+            .collect();
+        assert!(accepted.windows(2).all(|w| w[1] <= w[0]), "{accepted:?}");
+        // Joint optimum of 10 + x^2 + (x-1)^2 is x = 1/2, F = 10.5.
+        assert!((out.objective - 10.5).abs() < 1e-12, "{}", out.objective);
+        assert!(out.converged);
+        assert_eq!(out.log[0].objective, 11.0);
+    }
+
+    #[test]
+    fn a_worse_proposal_is_rejected_and_logged() {
+        let mut p = ToyPlatoon {
+            calls: 0,
+            bad_after: Some(1),
+        };
+        let out = run_bcd(&mut ToyDownlink, &mut p, &settings(), |_| {}).unwrap();
+        assert_eq!(out.log.len(), 2);
+        assert!(!out.log[1].accepted);
+        assert_eq!(out.objective, 11.0);
+        assert_eq!(out.run, 1.0, "the accepted run is kept");
+    }
+
+    #[test]
+    fn uncoupled_runs_each_block_once() {
+        let mut p = ToyPlatoon {
+            calls: 0,
+            bad_after: None,
+        };
+        let s = BcdSettings {
+            coupling: false,
+            ..settings()
+        };
+        let out = run_bcd(&mut ToyDownlink, &mut p, &s, |_| {}).unwrap();
+        assert_eq!((p.calls, out.log.len(), out.iterations), (1, 1, 0));
+    }
+
+    #[test]
+    fn undelivered_model_has_infinite_objective() {
+        let s = settings();
+        let d = DownlinkValue {
+            latency_slots: None,
+            csit_penalty: 0.0,
+            comm_weights: vec![],
+        };
+        let p = PlatoonValue {
+            trajectory: traj(0.0),
+            control_cost: 1.0,
+        };
+        assert!(objective(&s, &d, &p).is_infinite());
+    }
+}

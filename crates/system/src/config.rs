@@ -1,0 +1,549 @@
+//! The configuration of the coupled system (`rsma-iov run`, `reproduce`, `sweep`).
+//!
+//! One source of truth: `examples/default.toml` is embedded and is the default. A user file is
+//! laid over it key by key, so a config need only name what it changes. Before anything is
+//! deserialised, every user key is checked against the default's key tree (an unknown key is
+//! reported with the list of valid keys of its table) and every value against the default's type,
+//! so errors name the field (`downlink.antennas`) rather than a line of serde internals.
+
+use std::fmt;
+
+use serde::{Deserialize, Serialize};
+
+/// The embedded default configuration (also shipped as `examples/default.toml`).
+pub const DEFAULT_TOML: &str = include_str!("../../../examples/default.toml");
+
+/// A configuration error: which field, what is wrong, how to fix it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConfigError {
+    #[error("config is not valid TOML: {0}")]
+    Syntax(String),
+    #[error("unknown key `{key}`; valid keys{table}: {valid}")]
+    UnknownKey {
+        key: String,
+        table: String,
+        valid: String,
+    },
+    #[error("`{key}` has the wrong type: expected {expected}, found {found}")]
+    WrongType {
+        key: String,
+        expected: &'static str,
+        found: &'static str,
+    },
+    #[error("`{key}` = {value} is out of range: {requirement}")]
+    OutOfRange {
+        key: String,
+        value: String,
+        requirement: String,
+    },
+}
+
+/// Which downlink scheme (paper, "Scenarios for Comparison").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SchemeName {
+    /// RS-assisted NOUM (eqs 8-10).
+    Rsma,
+    /// NOUM multi-user linear precoding (C_k = 0).
+    Mulp,
+    /// Unicast NOMA with SC-SIC.
+    Noma,
+}
+
+impl SchemeName {
+    pub const ALL: [SchemeName; 3] = [SchemeName::Rsma, SchemeName::Mulp, SchemeName::Noma];
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SchemeName::Rsma => "rsma",
+            SchemeName::Mulp => "mulp",
+            SchemeName::Noma => "noma",
+        }
+    }
+    /// The label used in figures.
+    pub fn label(self) -> &'static str {
+        match self {
+            SchemeName::Rsma => "RSMA (NOUM)",
+            SchemeName::Mulp => "MU-LP (NOUM)",
+            SchemeName::Noma => "NOMA (unicast)",
+        }
+    }
+}
+
+impl fmt::Display for SchemeName {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ScenarioName {
+    S1,
+    S2,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Weather {
+    Dry,
+    Rain,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ChannelName {
+    Paper,
+    UlaLos,
+    Rayleigh,
+    Rician,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CsitMode {
+    /// eps_k(t) from eq 12.
+    Motion,
+    /// eps = 0.
+    Perfect,
+    /// eps = `csit_error` everywhere.
+    Fixed,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Algorithm {
+    Fedsgd,
+    Fedavg,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioConfig {
+    pub name: ScenarioName,
+    pub vehicles: usize,
+    pub weather: Weather,
+    pub steps: usize,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DownlinkConfig {
+    pub schemes: Vec<SchemeName>,
+    pub antennas: usize,
+    pub power_dbm: f64,
+    pub bandwidth_hz: f64,
+    pub noise_psd_dbm_hz: f64,
+    pub path_loss_exponent: f64,
+    pub channel: ChannelName,
+    pub rician_k_db: f64,
+    pub unicast_min_bps: f64,
+    pub csit: CsitMode,
+    pub csit_error: f64,
+    pub model_bits: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BcdConfig {
+    pub max_iterations: usize,
+    pub tolerance: f64,
+    pub coupling: bool,
+    pub q_t: f64,
+    pub q_h: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FeelConfig {
+    pub enabled: bool,
+    pub data: String,
+    pub rounds: usize,
+    pub algorithm: Algorithm,
+    pub split: String,
+    pub local_compute_s: f64,
+    pub uplink_s: f64,
+}
+
+/// The resolved configuration (the default with the user's keys laid over it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Config {
+    pub seed: u64,
+    pub scenario: ScenarioConfig,
+    pub downlink: DownlinkConfig,
+    pub bcd: BcdConfig,
+    pub feel: FeelConfig,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        // The embedded default is checked by a unit test; failing here is a build defect.
+        Config::from_toml_str("").expect("embedded default config is valid")
+    }
+}
+
+impl Config {
+    /// Parses a user configuration laid over the embedded default, then validates it.
+    pub fn from_toml_str(user: &str) -> Result<Config, ConfigError> {
+        let mut base: toml::Table = DEFAULT_TOML
+            .parse()
+            .map_err(|e: toml::de::Error| ConfigError::Syntax(format!("embedded default: {e}")))?;
+        let user: toml::Table = user
+            .parse()
+            .map_err(|e: toml::de::Error| ConfigError::Syntax(e.to_string()))?;
+        overlay(&mut base, &user, "")?;
+        let config: Config = toml::Value::Table(base)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Syntax(e.to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Applies `key = value` overrides (dotted keys, TOML values), as sweeps do for a grid point.
+    pub fn with_overrides(
+        &self,
+        overrides: &[(String, toml::Value)],
+    ) -> Result<Config, ConfigError> {
+        let mut base = toml::Value::try_from(self)
+            .map_err(|e| ConfigError::Syntax(e.to_string()))?
+            .as_table()
+            .cloned()
+            .unwrap_or_default();
+        for (key, value) in overrides {
+            let mut user = toml::Table::new();
+            insert_dotted(&mut user, key, value.clone());
+            overlay(&mut base, &user, "")?;
+        }
+        let config: Config = toml::Value::Table(base)
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Syntax(e.to_string()))?;
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Number of followers K (downlink users).
+    pub fn followers(&self) -> usize {
+        self.scenario.vehicles.saturating_sub(1)
+    }
+
+    /// Range checks, each naming its field and the admissible range.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let s = &self.scenario;
+        check(
+            "scenario.vehicles",
+            s.vehicles as f64,
+            (2..=10).contains(&s.vehicles),
+            "an integer in 2..=10 (LV included)",
+        )?;
+        check(
+            "scenario.steps",
+            s.steps as f64,
+            (1..=2000).contains(&s.steps),
+            "an integer in 1..=2000",
+        )?;
+        let d = &self.downlink;
+        if d.schemes.is_empty() {
+            return Err(ConfigError::OutOfRange {
+                key: "downlink.schemes".into(),
+                value: "[]".into(),
+                requirement: "at least one of \"rsma\", \"mulp\", \"noma\"".into(),
+            });
+        }
+        check(
+            "downlink.antennas",
+            d.antennas as f64,
+            (1..=64).contains(&d.antennas),
+            "an integer in 1..=64",
+        )?;
+        check(
+            "downlink.power_dbm",
+            d.power_dbm,
+            d.power_dbm.is_finite() && (-30.0..=60.0).contains(&d.power_dbm),
+            "finite, in [-30, 60] dBm",
+        )?;
+        check(
+            "downlink.bandwidth_hz",
+            d.bandwidth_hz,
+            d.bandwidth_hz.is_finite() && d.bandwidth_hz > 0.0,
+            "finite and > 0",
+        )?;
+        check(
+            "downlink.noise_psd_dbm_hz",
+            d.noise_psd_dbm_hz,
+            d.noise_psd_dbm_hz.is_finite() && (-250.0..=0.0).contains(&d.noise_psd_dbm_hz),
+            "finite, in [-250, 0] dBm/Hz",
+        )?;
+        check(
+            "downlink.path_loss_exponent",
+            d.path_loss_exponent,
+            d.path_loss_exponent.is_finite() && (0.0..=6.0).contains(&d.path_loss_exponent),
+            "in [0, 6]",
+        )?;
+        check(
+            "downlink.rician_k_db",
+            d.rician_k_db,
+            d.rician_k_db.is_finite() && (-30.0..=40.0).contains(&d.rician_k_db),
+            "in [-30, 40] dB",
+        )?;
+        check(
+            "downlink.unicast_min_bps",
+            d.unicast_min_bps,
+            d.unicast_min_bps.is_finite() && d.unicast_min_bps >= 0.0,
+            "finite and >= 0",
+        )?;
+        check(
+            "downlink.csit_error",
+            d.csit_error,
+            (0.0..1.0).contains(&d.csit_error),
+            "in [0, 1)",
+        )?;
+        check(
+            "downlink.model_bits",
+            d.model_bits,
+            d.model_bits.is_finite() && d.model_bits >= 0.0,
+            "finite and >= 0 (0 = the CNN's size)",
+        )?;
+        let b = &self.bcd;
+        check(
+            "bcd.max_iterations",
+            b.max_iterations as f64,
+            (1..=100).contains(&b.max_iterations),
+            "an integer in 1..=100",
+        )?;
+        check(
+            "bcd.tolerance",
+            b.tolerance,
+            b.tolerance.is_finite() && b.tolerance > 0.0,
+            "finite and > 0",
+        )?;
+        check(
+            "bcd.q_t",
+            b.q_t,
+            b.q_t.is_finite() && b.q_t >= 0.0,
+            "finite and >= 0",
+        )?;
+        check(
+            "bcd.q_h",
+            b.q_h,
+            b.q_h.is_finite() && b.q_h >= 0.0,
+            "finite and >= 0",
+        )?;
+        let f = &self.feel;
+        check(
+            "feel.rounds",
+            f.rounds as f64,
+            (1..=100_000).contains(&f.rounds),
+            "an integer in 1..=100000",
+        )?;
+        check(
+            "feel.local_compute_s",
+            f.local_compute_s,
+            f.local_compute_s.is_finite() && f.local_compute_s >= 0.0,
+            "finite and >= 0",
+        )?;
+        check(
+            "feel.uplink_s",
+            f.uplink_s,
+            f.uplink_s.is_finite() && f.uplink_s >= 0.0,
+            "finite and >= 0",
+        )?;
+        if f.split != "iid" {
+            let alpha = f
+                .split
+                .strip_prefix("dirichlet:")
+                .and_then(|a| a.parse::<f64>().ok())
+                .filter(|a| a.is_finite() && *a > 0.0);
+            if alpha.is_none() {
+                return Err(ConfigError::OutOfRange {
+                    key: "feel.split".into(),
+                    value: format!("{:?}", f.split),
+                    requirement: "\"iid\" or \"dirichlet:<alpha>\" with alpha > 0".into(),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+fn check(key: &str, value: f64, ok: bool, requirement: &str) -> Result<(), ConfigError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(ConfigError::OutOfRange {
+            key: key.into(),
+            value: format!("{value}"),
+            requirement: requirement.into(),
+        })
+    }
+}
+
+fn type_name(v: &toml::Value) -> &'static str {
+    match v {
+        toml::Value::String(_) => "a string",
+        toml::Value::Integer(_) => "an integer",
+        toml::Value::Float(_) => "a number",
+        toml::Value::Boolean(_) => "a boolean",
+        toml::Value::Datetime(_) => "a date-time",
+        toml::Value::Array(_) => "an array",
+        toml::Value::Table(_) => "a table",
+    }
+}
+
+/// Lays `user` over `base`, key by key, refusing keys the base does not have and values of
+/// another type (an integer is accepted where a number is expected, and converted).
+fn overlay(base: &mut toml::Table, user: &toml::Table, prefix: &str) -> Result<(), ConfigError> {
+    for (key, value) in user {
+        let path = if prefix.is_empty() {
+            key.clone()
+        } else {
+            format!("{prefix}.{key}")
+        };
+        let Some(slot) = base.get_mut(key) else {
+            let mut valid: Vec<&str> = base.keys().map(String::as_str).collect();
+            valid.sort_unstable();
+            return Err(ConfigError::UnknownKey {
+                key: path,
+                table: if prefix.is_empty() {
+                    String::new()
+                } else {
+                    format!(" in [{prefix}]")
+                },
+                valid: valid.join(", "),
+            });
+        };
+        match (slot, value) {
+            (toml::Value::Table(b), toml::Value::Table(u)) => overlay(b, u, &path)?,
+            (slot @ toml::Value::Float(_), toml::Value::Integer(i)) => {
+                *slot = toml::Value::Float(*i as f64)
+            }
+            (slot, value) if std::mem::discriminant(slot) == std::mem::discriminant(value) => {
+                *slot = value.clone()
+            }
+            (slot, value) => {
+                return Err(ConfigError::WrongType {
+                    key: path,
+                    expected: type_name(slot),
+                    found: type_name(value),
+                })
+            }
+        }
+    }
+    Ok(())
+}
+
+fn insert_dotted(table: &mut toml::Table, key: &str, value: toml::Value) {
+    match key.split_once('.') {
+        None => {
+            table.insert(key.to_string(), value);
+        }
+        Some((head, rest)) => {
+            let entry = table
+                .entry(head.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+            if let toml::Value::Table(t) = entry {
+                insert_dotted(t, rest, value);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn embedded_default_parses_and_is_the_paper_setup() {
+        let c = Config::default();
+        assert_eq!(c.scenario.vehicles, 4);
+        assert_eq!(c.scenario.steps, 100);
+        assert_eq!(c.downlink.antennas, 4);
+        assert_eq!(c.downlink.power_dbm, 25.0);
+        assert_eq!(c.downlink.bandwidth_hz, 5e6);
+        assert_eq!(c.downlink.schemes, SchemeName::ALL.to_vec());
+        assert_eq!(c.followers(), 3);
+    }
+
+    #[test]
+    fn user_keys_override_and_integers_widen_to_numbers() {
+        let c =
+            Config::from_toml_str("seed = 3\n[downlink]\npower_dbm = 30\nantennas = 8\n").unwrap();
+        assert_eq!(
+            (c.seed, c.downlink.power_dbm, c.downlink.antennas),
+            (3, 30.0, 8)
+        );
+        assert_eq!(c.scenario, Config::default().scenario);
+    }
+
+    #[test]
+    fn unknown_key_lists_the_valid_ones() {
+        let err = Config::from_toml_str("[downlink]\nantenas = 8\n").unwrap_err();
+        let msg = err.to_string();
+        assert!(msg.contains("downlink.antenas"), "{msg}");
+        assert!(
+            msg.contains("antennas") && msg.contains("power_dbm"),
+            "{msg}"
+        );
+        let err = Config::from_toml_str("[platoon]\nk = 1\n").unwrap_err();
+        assert!(
+            err.to_string()
+                .contains("bcd, downlink, feel, scenario, seed"),
+            "{err}"
+        );
+    }
+
+    #[test]
+    fn wrong_type_names_the_field() {
+        let err = Config::from_toml_str("[scenario]\nvehicles = \"four\"\n").unwrap_err();
+        assert_eq!(
+            err,
+            ConfigError::WrongType {
+                key: "scenario.vehicles".into(),
+                expected: "an integer",
+                found: "a string"
+            }
+        );
+        let err = Config::from_toml_str("[scenario]\nname = \"s3\"\n").unwrap_err();
+        assert!(err.to_string().contains("s3"), "{err}");
+    }
+
+    #[test]
+    fn out_of_range_values_name_the_field_and_the_range() {
+        for (toml, key) in [
+            ("[scenario]\nvehicles = 11", "scenario.vehicles"),
+            ("[scenario]\nvehicles = 1", "scenario.vehicles"),
+            ("[downlink]\nbandwidth_hz = -5.0", "downlink.bandwidth_hz"),
+            ("[downlink]\ncsit_error = 1.0", "downlink.csit_error"),
+            ("[downlink]\nschemes = []", "downlink.schemes"),
+            ("[feel]\nsplit = \"dirichlet:-1\"", "feel.split"),
+            ("[bcd]\nmax_iterations = 0", "bcd.max_iterations"),
+        ] {
+            match Config::from_toml_str(toml) {
+                Err(ConfigError::OutOfRange { key: k, .. }) => assert_eq!(k, key),
+                other => panic!("{toml}: expected out-of-range on {key}, got {other:?}"),
+            }
+        }
+        assert!(Config::from_toml_str("[downlink]\nbandwidth_hz = nan").is_err());
+    }
+
+    #[test]
+    fn overrides_apply_dotted_keys_and_are_validated() {
+        let base = Config::default();
+        let c = base
+            .with_overrides(&[
+                ("scenario.vehicles".into(), toml::Value::Integer(6)),
+                ("downlink.power_dbm".into(), toml::Value::Integer(20)),
+            ])
+            .unwrap();
+        assert_eq!((c.scenario.vehicles, c.downlink.power_dbm), (6, 20.0));
+        assert!(base
+            .with_overrides(&[("scenario.vehicle".into(), toml::Value::Integer(6))])
+            .is_err());
+    }
+
+    #[test]
+    fn resolved_config_round_trips_through_toml() {
+        let c = Config::default();
+        let text = toml::to_string(&c).unwrap();
+        assert_eq!(Config::from_toml_str(&text).unwrap(), c);
+    }
+}
