@@ -6,5 +6,7 @@
 pub mod bcd;
 pub mod config;
 pub mod coupling;
+pub mod store;
+pub mod sweep;
 
 pub use config::{Config, ConfigError, SchemeName};

@@ -1,0 +1,479 @@
+//! Parameter sweeps: a grid over any configuration keys, run in parallel, each finished point
+//! written to disk at once, a rerun skipping what is done, and `--shard i/n` slices for job
+//! arrays with a merge step (see `examples/sweep.toml` and `examples/slurm-sweep.sh`).
+//!
+//! A sweep file has two tables: `[base]`, keys laid over the default configuration for every
+//! point (the same keys as a run configuration), and `[grid]`, dotted configuration keys mapped
+//! to arrays of values. The grid is the cartesian product in sorted key order, so every machine
+//! enumerates the same points in the same order, and a point's identity is a hash of its values.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::str::FromStr;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+use crate::config::{Config, ConfigError};
+use crate::store::{Store, StoreError};
+
+#[derive(Debug, thiserror::Error)]
+pub enum SweepError {
+    #[error("sweep file: {0}")]
+    Spec(String),
+    #[error("sweep point {id} ({point}): {source}")]
+    Config {
+        id: String,
+        point: String,
+        source: ConfigError,
+    },
+    #[error(transparent)]
+    Store(#[from] StoreError),
+    #[error("--shard must be i/n with 0 <= i < n (e.g. 0/4), got {0:?}")]
+    Shard(String),
+}
+
+/// One slice of the grid: the points whose index modulo `count` is `index`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Shard {
+    pub const ALL: Shard = Shard { index: 0, count: 1 };
+}
+
+impl FromStr for Shard {
+    type Err = SweepError;
+    fn from_str(s: &str) -> Result<Shard, SweepError> {
+        let bad = || SweepError::Shard(s.to_string());
+        let (i, n) = s.split_once('/').ok_or_else(bad)?;
+        let index: usize = i.trim().parse().map_err(|_| bad())?;
+        let count: usize = n.trim().parse().map_err(|_| bad())?;
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+}
+
+/// A parsed sweep file.
+#[derive(Debug, Clone)]
+pub struct SweepSpec {
+    pub base: Config,
+    pub grid: BTreeMap<String, Vec<toml::Value>>,
+}
+
+/// One grid point: its overrides and the resolved configuration.
+#[derive(Debug, Clone)]
+pub struct Point {
+    pub index: usize,
+    pub id: String,
+    pub overrides: Vec<(String, toml::Value)>,
+    pub config: Config,
+}
+
+impl Point {
+    /// `key=value, ...` in grid order, for messages and tables.
+    pub fn label(&self) -> String {
+        self.overrides
+            .iter()
+            .map(|(k, v)| format!("{k}={v}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }
+}
+
+/// What is stored per point: the overrides and either the result or the error.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct PointRecord {
+    pub id: String,
+    pub point: BTreeMap<String, serde_json::Value>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub result: Option<serde_json::Value>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub error: Option<String>,
+}
+
+impl SweepSpec {
+    pub fn from_toml_str(text: &str) -> Result<SweepSpec, SweepError> {
+        let table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| SweepError::Spec(e.to_string()))?;
+        for key in table.keys() {
+            if key != "base" && key != "grid" {
+                return Err(SweepError::Spec(format!(
+                    "unknown table `{key}`; valid: base, grid"
+                )));
+            }
+        }
+        let base_text = match table.get("base") {
+            None => String::new(),
+            Some(toml::Value::Table(t)) => {
+                toml::to_string(t).map_err(|e| SweepError::Spec(e.to_string()))?
+            }
+            Some(_) => return Err(SweepError::Spec("`base` must be a table".into())),
+        };
+        let base = Config::from_toml_str(&base_text)
+            .map_err(|e| SweepError::Spec(format!("[base]: {e}")))?;
+        let mut grid = BTreeMap::new();
+        match table.get("grid") {
+            Some(toml::Value::Table(t)) => {
+                for (k, v) in t {
+                    match v {
+                        toml::Value::Array(values) if !values.is_empty() => {
+                            grid.insert(k.clone(), values.clone());
+                        }
+                        _ => {
+                            return Err(SweepError::Spec(format!(
+                                "grid.\"{k}\" must be a non-empty array of values"
+                            )))
+                        }
+                    }
+                }
+            }
+            None => {}
+            Some(_) => return Err(SweepError::Spec("`grid` must be a table".into())),
+        }
+        Ok(SweepSpec { base, grid })
+    }
+
+    /// Every grid point in canonical order, each validated (errors name the point and field).
+    pub fn points(&self) -> Result<Vec<Point>, SweepError> {
+        let keys: Vec<&String> = self.grid.keys().collect();
+        let total: usize = self.grid.values().map(Vec::len).product();
+        let mut points = Vec::with_capacity(total);
+        for index in 0..total {
+            let mut rem = index;
+            let mut overrides = Vec::with_capacity(keys.len());
+            // Last key varies fastest.
+            for key in keys.iter().rev() {
+                let values = &self.grid[*key];
+                overrides.push(((*key).clone(), values[rem % values.len()].clone()));
+                rem /= values.len();
+            }
+            overrides.reverse();
+            let id = point_id(&overrides);
+            let config =
+                self.base
+                    .with_overrides(&overrides)
+                    .map_err(|source| SweepError::Config {
+                        id: id.clone(),
+                        point: overrides
+                            .iter()
+                            .map(|(k, v)| format!("{k}={v}"))
+                            .collect::<Vec<_>>()
+                            .join(", "),
+                        source,
+                    })?;
+            points.push(Point {
+                index,
+                id,
+                overrides,
+                config,
+            });
+        }
+        Ok(points)
+    }
+}
+
+/// A stable identifier of a point: FNV-1a 64 of its canonical `key=value` list.
+pub fn point_id(overrides: &[(String, toml::Value)]) -> String {
+    let mut canon = String::new();
+    for (k, v) in overrides {
+        let _ = write!(canon, "{k}={v};");
+    }
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in canon.bytes() {
+        h ^= u64::from(b);
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    format!("p{h:016x}")
+}
+
+fn to_json(v: &toml::Value) -> serde_json::Value {
+    serde_json::to_value(v).unwrap_or(serde_json::Value::Null)
+}
+
+/// Progress of a sweep, for a progress bar.
+pub trait SweepProgress: Sync {
+    fn start(&self, total: usize, already_done: usize);
+    fn finished(&self, point: &Point, ok: bool);
+}
+
+/// No progress output (tests, library use).
+pub struct Silent;
+impl SweepProgress for Silent {
+    fn start(&self, _: usize, _: usize) {}
+    fn finished(&self, _: &Point, _: bool) {}
+}
+
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SweepSummary {
+    pub points_in_shard: usize,
+    pub skipped: usize,
+    pub computed: usize,
+    pub failed: usize,
+}
+
+/// Runs the points of `shard` that are not yet stored successfully in `out/points`, in
+/// parallel, writing each as soon as it finishes. Failed points are stored with their error
+/// (never as a number) and retried by the next run.
+pub fn run_sweep(
+    spec: &SweepSpec,
+    out: &Path,
+    shard: Shard,
+    eval: impl Fn(&Point) -> Result<serde_json::Value, String> + Sync,
+    progress: &dyn SweepProgress,
+) -> Result<SweepSummary, SweepError> {
+    let store = Store::open(out.join("points"))?;
+    let points: Vec<Point> = spec
+        .points()?
+        .into_iter()
+        .filter(|p| p.index % shard.count == shard.index)
+        .collect();
+    let mut todo = Vec::new();
+    let mut skipped = 0;
+    for p in &points {
+        match store.get::<PointRecord>(&p.id)? {
+            Some(rec) if rec.result.is_some() => skipped += 1,
+            _ => todo.push(p),
+        }
+    }
+    progress.start(points.len(), skipped);
+    let failed = AtomicUsize::new(0);
+    let results: Vec<Result<(), SweepError>> = todo
+        .par_iter()
+        .map(|p| {
+            let outcome = eval(p);
+            let ok = outcome.is_ok();
+            if !ok {
+                failed.fetch_add(1, Ordering::Relaxed);
+            }
+            let (result, error) = match outcome {
+                Ok(v) => (Some(v), None),
+                Err(e) => (None, Some(e)),
+            };
+            let rec = PointRecord {
+                id: p.id.clone(),
+                point: p
+                    .overrides
+                    .iter()
+                    .map(|(k, v)| (k.clone(), to_json(v)))
+                    .collect(),
+                result,
+                error,
+            };
+            store.put(&p.id, &rec)?;
+            progress.finished(p, ok);
+            Ok(())
+        })
+        .collect();
+    for r in results {
+        r?;
+    }
+    Ok(SweepSummary {
+        points_in_shard: points.len(),
+        skipped,
+        computed: todo.len(),
+        failed: failed.into_inner(),
+    })
+}
+
+/// Combines the point files of several sweep output directories (shards) into
+/// `out/sweep.json` (all records) and `out/sweep.csv` (one row per successful point, the grid
+/// keys then the result's scalar fields flattened with dots). Returns the number of records.
+pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<usize, SweepError> {
+    let mut records: BTreeMap<String, PointRecord> = BTreeMap::new();
+    for dir in inputs {
+        let store = Store::open(dir.join("points"))?;
+        for key in store.keys()? {
+            if let Some(rec) = store.get::<PointRecord>(&key)? {
+                // A success anywhere wins over a failure elsewhere.
+                let keep_old = records.get(&key).is_some_and(|old| old.result.is_some());
+                if !keep_old {
+                    records.insert(key, rec);
+                }
+            }
+        }
+    }
+    std::fs::create_dir_all(out).map_err(|source| StoreError::Io {
+        path: out.to_path_buf(),
+        source,
+    })?;
+    let all: Vec<&PointRecord> = records.values().collect();
+    let json = serde_json::to_vec_pretty(&all).map_err(|e| SweepError::Spec(e.to_string()))?;
+    let json_path = out.join("sweep.json");
+    std::fs::write(&json_path, json).map_err(|source| StoreError::Io {
+        path: json_path,
+        source,
+    })?;
+
+    let rows: Vec<BTreeMap<String, String>> = all
+        .iter()
+        .filter_map(|r| {
+            let mut row = BTreeMap::new();
+            for (k, v) in &r.point {
+                row.insert(format!("point.{k}"), scalar(v));
+            }
+            flatten("", r.result.as_ref()?, &mut row);
+            Some(row)
+        })
+        .collect();
+    let mut columns: Vec<String> = rows.iter().flat_map(|r| r.keys().cloned()).collect();
+    columns.sort();
+    columns.dedup();
+    let mut csv = columns.join(",");
+    csv.push('\n');
+    for row in &rows {
+        let line: Vec<String> = columns
+            .iter()
+            .map(|c| row.get(c).cloned().unwrap_or_default())
+            .collect();
+        csv.push_str(&line.join(","));
+        csv.push('\n');
+    }
+    let csv_path = out.join("sweep.csv");
+    std::fs::write(&csv_path, csv).map_err(|source| StoreError::Io {
+        path: csv_path,
+        source,
+    })?;
+    Ok(records.len())
+}
+
+fn scalar(v: &serde_json::Value) -> String {
+    match v {
+        serde_json::Value::String(s) => s.replace(',', ";"),
+        serde_json::Value::Null => String::new(),
+        other => other.to_string().replace(',', ";"),
+    }
+}
+
+fn flatten(prefix: &str, v: &serde_json::Value, row: &mut BTreeMap<String, String>) {
+    match v {
+        serde_json::Value::Object(map) => {
+            for (k, v) in map {
+                let key = if prefix.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{prefix}.{k}")
+                };
+                flatten(&key, v, row);
+            }
+        }
+        serde_json::Value::Array(_) => {} // per-slot series stay in sweep.json
+        other => {
+            row.insert(prefix.to_string(), scalar(other));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    const SPEC: &str = r#"
+[base]
+feel = { enabled = false }
+[grid]
+"scenario.vehicles" = [2, 3, 4]
+"downlink.power_dbm" = [10, 20]
+"#;
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("rsma-sweep-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn grid_is_the_cartesian_product_in_canonical_order() {
+        let spec = SweepSpec::from_toml_str(SPEC).unwrap();
+        let pts = spec.points().unwrap();
+        assert_eq!(pts.len(), 6);
+        assert!(!pts[0].config.feel.enabled);
+        let got: Vec<(f64, usize)> = pts
+            .iter()
+            .map(|p| (p.config.downlink.power_dbm, p.config.scenario.vehicles))
+            .collect();
+        // Keys sorted: downlink.power_dbm is the outer loop, scenario.vehicles the inner.
+        assert_eq!(
+            got,
+            vec![
+                (10.0, 2),
+                (10.0, 3),
+                (10.0, 4),
+                (20.0, 2),
+                (20.0, 3),
+                (20.0, 4)
+            ]
+        );
+        let mut ids: Vec<&str> = pts.iter().map(|p| p.id.as_str()).collect();
+        ids.sort();
+        ids.dedup();
+        assert_eq!(ids.len(), 6, "ids are unique");
+    }
+
+    #[test]
+    fn bad_points_and_tables_are_named() {
+        let err = SweepSpec::from_toml_str("[grid]\n\"scenario.vehicles\" = [4, 12]\n")
+            .unwrap()
+            .points()
+            .unwrap_err();
+        assert!(err.to_string().contains("scenario.vehicles=12"), "{err}");
+        assert!(SweepSpec::from_toml_str("[grd]\n")
+            .unwrap_err()
+            .to_string()
+            .contains("grd"));
+        assert!(SweepSpec::from_toml_str("[grid]\nseed = 3\n").is_err());
+        assert!("3/3".parse::<Shard>().is_err() && "a/2".parse::<Shard>().is_err());
+        assert_eq!(
+            "1/3".parse::<Shard>().unwrap(),
+            Shard { index: 1, count: 3 }
+        );
+    }
+
+    #[test]
+    fn rerun_skips_done_points_retries_failures_and_shards_merge() {
+        let spec = SweepSpec::from_toml_str(SPEC).unwrap();
+        let calls = Mutex::new(Vec::new());
+        let flaky = Mutex::new(true);
+        let eval = |p: &Point| {
+            calls.lock().unwrap().push(p.index);
+            if p.index == 4 && std::mem::replace(&mut *flaky.lock().unwrap(), false) {
+                return Err("solver failed".to_string());
+            }
+            Ok(serde_json::json!({ "k": p.config.followers(), "p": p.config.downlink.power_dbm }))
+        };
+        let (a, b) = (tmp("a"), tmp("b"));
+        let s0 = run_sweep(&spec, &a, "0/2".parse().unwrap(), &eval, &Silent).unwrap();
+        assert_eq!((s0.points_in_shard, s0.computed, s0.failed), (3, 3, 1));
+        let s0b = run_sweep(&spec, &a, "0/2".parse().unwrap(), &eval, &Silent).unwrap();
+        assert_eq!(
+            (s0b.skipped, s0b.computed, s0b.failed),
+            (2, 1, 0),
+            "only the failure reruns"
+        );
+        let s1 = run_sweep(&spec, &b, "1/2".parse().unwrap(), &eval, &Silent).unwrap();
+        assert_eq!(s1.computed, 3);
+        let merged = tmp("m");
+        assert_eq!(merge(&[a.clone(), b.clone()], &merged).unwrap(), 6);
+        let csv = std::fs::read_to_string(merged.join("sweep.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 7);
+        assert!(csv
+            .lines()
+            .next()
+            .unwrap()
+            .contains("point.scenario.vehicles"));
+        let mut seen = calls.into_inner().unwrap();
+        seen.sort();
+        assert_eq!(seen, vec![0, 1, 2, 3, 4, 4, 5]);
+        for d in [a, b, merged] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
+}
