@@ -1,11 +1,16 @@
-//! `rsma-iov run | reproduce | sweep` (owned by the coupled system; see crates/system).
+//! `rsma-iov run | reproduce | sweep` (the coupled system; see crates/system).
 
-use clap::Args;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use rsma_system::sweep::{self, Point, Shard, SweepProgress, SweepSpec};
+use rsma_system::Config;
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
-    /// TOML configuration; the embedded default when absent.
+    /// TOML configuration laid over the embedded default (examples/default.toml lists every key).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Output directory.
@@ -15,27 +20,136 @@ pub struct RunArgs {
 
 #[derive(Debug, Args)]
 pub struct ReproduceArgs {
+    /// Output directory (figures, CSVs, report.md); a rerun resumes.
     #[arg(long, default_value = "out/reproduce")]
     pub out: PathBuf,
-    /// A reduced, faster reproduction.
+    /// A reduced, faster reproduction (fewer sweep points and learning rounds).
     #[arg(long)]
     pub quick: bool,
 }
 
 #[derive(Debug, Args)]
+#[command(args_conflicts_with_subcommands = true)]
 pub struct SweepArgs {
+    #[command(subcommand)]
+    pub command: Option<SweepCommand>,
+    /// Sweep file: [base] overrides and a [grid] of dotted keys (see examples/sweep.toml).
     #[arg(long)]
     pub config: Option<PathBuf>,
+    /// Output directory; finished points go to OUT/points/ and are skipped on a rerun.
+    #[arg(long, default_value = "out/sweep")]
+    pub out: PathBuf,
+    /// Run only slice i of n (0 <= i < n) of the grid, for job arrays.
+    #[arg(long, default_value = "0/1")]
+    pub shard: String,
+}
+
+#[derive(Debug, Subcommand)]
+pub enum SweepCommand {
+    /// Combine the points of several sweep output directories into OUT/sweep.csv and sweep.json.
+    Merge {
+        #[arg(long)]
+        out: PathBuf,
+        /// Sweep output directories (shards) to combine.
+        #[arg(required = true)]
+        inputs: Vec<PathBuf>,
+    },
+}
+
+pub fn load_config(path: Option<&Path>) -> anyhow::Result<Config> {
+    match path {
+        None => Ok(Config::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p)
+                .with_context(|| format!("cannot read config {}", p.display()))?;
+            Config::from_toml_str(&text).with_context(|| format!("config {}", p.display()))
+        }
+    }
 }
 
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`run {args:?}` is not implemented yet")
+    let config = load_config(args.config.as_deref())?;
+    anyhow::bail!(
+        "`run` is not wired to the solvers yet (config {:?} is valid; output would go to {})",
+        config.scenario.name,
+        args.out.display()
+    )
 }
 
 pub fn reproduce(args: ReproduceArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`reproduce {args:?}` is not implemented yet")
+    anyhow::bail!("`reproduce` is not implemented yet ({args:?})")
+}
+
+struct Bar(ProgressBar);
+
+impl SweepProgress for Bar {
+    fn start(&self, total: usize, already_done: usize) {
+        self.0.set_length(total as u64);
+        self.0.set_position(already_done as u64);
+        if already_done > 0 {
+            self.0.println(format!(
+                "resuming: {already_done} of {total} points already done"
+            ));
+        }
+    }
+    fn finished(&self, point: &Point, ok: bool) {
+        if !ok {
+            self.0.println(format!(
+                "point {} ({}) failed; see its file",
+                point.id,
+                point.label()
+            ));
+        }
+        self.0.inc(1);
+    }
+}
+
+fn bar() -> ProgressBar {
+    let pb = ProgressBar::new(0);
+    if let Ok(style) = ProgressStyle::with_template(
+        "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} points {msg}",
+    ) {
+        pb.set_style(style);
+    }
+    pb
 }
 
 pub fn sweep(args: SweepArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`sweep {args:?}` is not implemented yet")
+    if let Some(SweepCommand::Merge { out, inputs }) = args.command {
+        let n = sweep::merge(&inputs, &out)?;
+        println!("merged {n} points into {}", out.join("sweep.csv").display());
+        return Ok(());
+    }
+    let path = args
+        .config
+        .context("`sweep` needs --config FILE (a sweep file, see examples/sweep.toml)")?;
+    let text = std::fs::read_to_string(&path)
+        .with_context(|| format!("cannot read sweep file {}", path.display()))?;
+    let spec = SweepSpec::from_toml_str(&text)
+        .with_context(|| format!("sweep file {}", path.display()))?;
+    let shard: Shard = args.shard.parse()?;
+    let pb = bar();
+    let summary = sweep::run_sweep(
+        &spec,
+        &args.out,
+        shard,
+        rsma_system::evaluate_point,
+        &Bar(pb.clone()),
+    )?;
+    pb.finish_and_clear();
+    println!(
+        "sweep: {} points in this shard, {} already done, {} computed, {} failed; results in {}",
+        summary.points_in_shard,
+        summary.skipped,
+        summary.computed,
+        summary.failed,
+        args.out.join("points").display()
+    );
+    if summary.failed > 0 {
+        anyhow::bail!(
+            "{} sweep points failed (their errors are in their point files); rerun to retry them",
+            summary.failed
+        );
+    }
+    Ok(())
 }

@@ -10,3 +10,11 @@ pub mod store;
 pub mod sweep;
 
 pub use config::{Config, ConfigError, SchemeName};
+
+/// Evaluates one sweep point: the coupled run of its configuration, as the JSON summary.
+pub fn evaluate_point(point: &sweep::Point) -> Result<serde_json::Value, String> {
+    Err(format!(
+        "the coupled run is not wired to the solvers yet (point {})",
+        point.label()
+    ))
+}
