@@ -1,1 +1,45 @@
-//! rsma-downlink (placeholder; see docs/MODEL.md).
+//! # rsma-downlink
+//!
+//! The RS-assisted NOUM downlink of the paper ("RSMA Communication System", eqs 4-13): a lead
+//! vehicle with M antennas multicasts the FEEL model and unicasts platoon-control messages to K
+//! followers. The crate optimises precoders and rate splits by SCA (eqs 22-30, Algorithm 2) for
+//! RS-NOUM, NOUM MU-LP and unicast NOMA, plans the multi-slot FEEL latency (eqs 19-22) and
+//! evaluates the achieved rates from scratch and by Monte Carlo on sampled true channels.
+//!
+//! Public API used by the coupled system:
+//! * [`channel::channels_from_positions`] - channels from LV pose and FV positions;
+//! * [`solve_slot`] / [`solve_slot_with_starts`] - one slot: C0, splits, private rates,
+//!   precoders, feasibility, per-SCA-iteration log;
+//! * [`latency::solve_latency`] - the multi-slot FEEL latency with per-slot solutions;
+//! * [`minpower::solve_min_power`] - post-delivery unicast-only slots at minimum power;
+//! * [`rates::evaluate`] - from-scratch rates of given precoders;
+//! * [`montecarlo::evaluate`] - ergodic rates and outage on sampled true channels.
+//!
+//! Units: the API takes physical units (Hz, dBm, dBm/Hz, bit/s, channel amplitudes); the
+//! solver works on the normalised problem ([`problem::NormalizedProblem`]).
+
+pub mod channel;
+pub mod csit;
+pub mod error;
+pub mod io;
+pub mod latency;
+mod linalg;
+pub mod minpower;
+pub mod montecarlo;
+pub mod problem;
+pub mod rates;
+mod sca;
+pub mod settings;
+mod slot;
+pub mod starts;
+
+pub use error::DownlinkError;
+// latency
+pub use problem::{Scheme, SlotProblem};
+pub use rates::Precoders;
+pub use sca::IterationLog;
+pub use settings::SolverSettings;
+pub use slot::{solve_slot, solve_slot_with_starts, SlotSolution};
+
+/// Complex number type used throughout.
+pub use num_complex::Complex64;

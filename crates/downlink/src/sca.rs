@@ -1,0 +1,625 @@
+//! The SCA subproblem (eq 30) and the SCA loop (Algorithm 2) for one slot and one start.
+//!
+//! Every achievable rate is a "link": stream `s` decoded by user `u` with interference from the
+//! streams `I` and CSIT-error noise from the streams `E` (undecoded streams incl. `s`). For each
+//! link the subproblem carries (eqs 23-26)
+//! * a rate alpha with theta >= 2^alpha (24a/26b) as an exponential cone,
+//! * the interference-plus-noise xi >= sum_I |g^H q_i|^2 + s sum_E ||q_i||^2 + 1 (25b/26d) as a
+//!   rotated second-order cone,
+//! * theta - 1 <= first-order lower bound of |g^H q_s|^2 / xi at the current point (28-29).
+//!
+//! Per-iteration scaling (the numerics note of the issue): q_s = a_s x_s with a_s the current
+//! amplitude of stream s, xi = xi^n y and theta = (1 + SINR^n) th, so that the conic solver sees
+//! O(1) numbers even at 90 dB SNR. The sparsity pattern never changes between iterations, so the
+//! Clarabel solver is set up once per start and updated with `update_q/A/b`.
+//!
+//! Phase 1 (feasibility) maximises the smallest demand slack t (C0 absent); phase 2 maximises C0
+//! (Algorithm 2) from the feasible point phase 1 found. Both phases use one sparsity pattern.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettings, DefaultSettingsBuilder, DefaultSolver, IPSolver, SolverStatus, SupportedConeT,
+};
+use num_complex::Complex64 as C;
+
+use crate::error::DownlinkError;
+use crate::linalg::{dot_h, norm2};
+use crate::problem::{NormalizedProblem, Scheme};
+use crate::rates::noma_order;
+use crate::settings::SolverSettings;
+
+const BIG: f64 = 1e3;
+const LN2: f64 = std::f64::consts::LN_2;
+/// Floor of the per-stream scaling amplitude (normalised units, power budget 1).
+const AMP_FLOOR: f64 = 1e-4;
+
+/// One decoding link: stream `stream` decoded by `user`.
+#[derive(Debug, Clone)]
+pub(crate) struct Link {
+    pub stream: usize,
+    pub user: usize,
+    pub interferers: Vec<usize>,
+    pub error_streams: Vec<usize>,
+    /// NOMA: whose demand this link's rate must carry.
+    pub demand_of: usize,
+}
+
+/// Streams and links of a scheme.
+#[derive(Debug, Clone)]
+pub(crate) struct Structure {
+    pub scheme: Scheme,
+    pub k: usize,
+    pub m: usize,
+    pub n_streams: usize,
+    pub links: Vec<Link>,
+    /// NOMA decoding order.
+    pub order: Option<Vec<usize>>,
+}
+
+impl Structure {
+    pub fn new(np: &NormalizedProblem) -> Self {
+        let k = np.k();
+        let m = np.m;
+        match np.scheme {
+            Scheme::Rsma | Scheme::Mulp => {
+                let mut links = Vec::with_capacity(2 * k);
+                let privates: Vec<usize> = (1..=k).collect();
+                for u in 0..k {
+                    links.push(Link {
+                        stream: 0,
+                        user: u,
+                        interferers: privates.clone(),
+                        error_streams: (0..=k).collect(),
+                        demand_of: u,
+                    });
+                }
+                for u in 0..k {
+                    links.push(Link {
+                        stream: 1 + u,
+                        user: u,
+                        interferers: privates.iter().cloned().filter(|&i| i != 1 + u).collect(),
+                        error_streams: privates.clone(),
+                        demand_of: u,
+                    });
+                }
+                Structure {
+                    scheme: np.scheme,
+                    k,
+                    m,
+                    n_streams: k + 1,
+                    links,
+                    order: None,
+                }
+            }
+            Scheme::Noma => {
+                let order = noma_order(&np.g);
+                let mut links = Vec::new();
+                for i in 0..k {
+                    for j in i..k {
+                        links.push(Link {
+                            stream: order[i],
+                            user: order[j],
+                            interferers: order[i + 1..].to_vec(),
+                            error_streams: order[i..].to_vec(),
+                            demand_of: order[i],
+                        });
+                    }
+                }
+                Structure {
+                    scheme: np.scheme,
+                    k,
+                    m,
+                    n_streams: k,
+                    links,
+                    order: Some(order),
+                }
+            }
+        }
+    }
+
+    fn has_split(&self) -> bool {
+        self.scheme == Scheme::Rsma
+    }
+    fn n_split(&self) -> usize {
+        if self.has_split() {
+            self.k
+        } else {
+            0
+        }
+    }
+    fn stream_base(&self, s: usize) -> usize {
+        1 + self.n_split() + s * (1 + 2 * self.m)
+    }
+    fn link_base(&self, l: usize) -> usize {
+        1 + self.n_split() + self.n_streams * (1 + 2 * self.m) + 3 * l
+    }
+    fn n_vars(&self) -> usize {
+        self.link_base(self.links.len())
+    }
+    /// Index of the private stream of user u.
+    pub fn private_stream(&self, u: usize) -> usize {
+        match self.scheme {
+            Scheme::Noma => u,
+            _ => 1 + u,
+        }
+    }
+}
+
+/// Value of a link at a point: signal g^H q_s, interference-plus-noise xi, SINR.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct LinkValue {
+    pub signal: C,
+    pub xi: f64,
+    pub sinr: f64,
+}
+
+pub(crate) fn link_value(np: &NormalizedProblem, link: &Link, q: &[Vec<C>]) -> LinkValue {
+    let g = &np.g[link.user];
+    let signal = dot_h(g, &q[link.stream]);
+    let inter: f64 = link
+        .interferers
+        .iter()
+        .map(|&i| dot_h(g, &q[i]).norm_sqr())
+        .sum();
+    let err: f64 = link.error_streams.iter().map(|&i| norm2(&q[i])).sum();
+    let xi = inter + np.err_var[link.user] * err + 1.0;
+    LinkValue {
+        signal,
+        xi,
+        sinr: signal.norm_sqr() / xi,
+    }
+}
+
+/// Objective C0 (bit/s/Hz) at a point with the best split, and whether the demands (plus
+/// `margin`) are met. RS: C0 = min_k R^c_k - sum_k max(0, R^th_k + margin - R^p_k).
+pub(crate) fn point_objective(
+    st: &Structure,
+    np: &NormalizedProblem,
+    q: &[Vec<C>],
+    margin: f64,
+) -> (f64, bool) {
+    let rates: Vec<f64> = st
+        .links
+        .iter()
+        .map(|l| (1.0 + link_value(np, l, q).sinr).log2())
+        .collect();
+    let k = st.k;
+    match st.scheme {
+        Scheme::Rsma => {
+            let rc = rates[..k].iter().cloned().fold(f64::INFINITY, f64::min);
+            let split: f64 = (0..k)
+                .map(|u| (np.rth[u] + margin - rates[k + u]).max(0.0))
+                .sum();
+            let c0 = rc - split;
+            (c0, c0 >= 0.0)
+        }
+        Scheme::Mulp => {
+            let rc = rates[..k].iter().cloned().fold(f64::INFINITY, f64::min);
+            let ok = (0..k).all(|u| rates[k + u] >= np.rth[u] + margin);
+            (rc, ok)
+        }
+        Scheme::Noma => {
+            let c0 = st
+                .links
+                .iter()
+                .zip(&rates)
+                .map(|(l, r)| r - np.rth[l.demand_of] - margin)
+                .fold(f64::INFINITY, f64::min);
+            (c0, c0 >= 0.0)
+        }
+    }
+}
+
+#[derive(Clone, Copy, PartialEq, Eq, Debug)]
+pub(crate) enum Phase {
+    /// Maximise the smallest demand slack.
+    Feasibility,
+    /// Maximise C0 (Algorithm 2).
+    Objective,
+}
+
+/// The conic data of one subproblem.
+struct ConicData {
+    q: Vec<f64>,
+    a: CscMatrix<f64>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+    amp: Vec<f64>,
+}
+
+struct Triplets {
+    i: Vec<usize>,
+    j: Vec<usize>,
+    v: Vec<f64>,
+    b: Vec<f64>,
+}
+
+impl Triplets {
+    fn push(&mut self, row: usize, col: usize, val: f64) {
+        self.i.push(row);
+        self.j.push(col);
+        self.v.push(val);
+    }
+    fn row(&mut self, b: f64) -> usize {
+        self.b.push(b);
+        self.b.len() - 1
+    }
+}
+
+/// Build eq 30 (one slot) around the point `q`. `penalty[u]` is the linear cost on user u's
+/// private-stream power (the Q_h Gamma-hat term of 20a, in bit/s/Hz per unit of normalised power).
+fn build(
+    st: &Structure,
+    np: &NormalizedProblem,
+    q: &[Vec<C>],
+    phase: Phase,
+    penalty: &[f64],
+    margin: f64,
+) -> ConicData {
+    let m = st.m;
+    let k = st.k;
+    let n = st.n_vars();
+    let amp: Vec<f64> = q.iter().map(|v| norm2(v).sqrt().max(AMP_FLOOR)).collect();
+    let vals: Vec<LinkValue> = st.links.iter().map(|l| link_value(np, l, q)).collect();
+    let mut t = Triplets {
+        i: Vec::new(),
+        j: Vec::new(),
+        v: Vec::new(),
+        b: Vec::new(),
+    };
+    let mut cones = Vec::new();
+    let obj = 0usize;
+    let split = |u: usize| 1 + u;
+    let pi = |s: usize| st.stream_base(s);
+    let xr = |s: usize, a: usize| st.stream_base(s) + 1 + 2 * a;
+    let xim = |s: usize, a: usize| st.stream_base(s) + 2 + 2 * a;
+    let alpha = |l: usize| st.link_base(l);
+    let theta = |l: usize| st.link_base(l) + 1;
+    let yv = |l: usize| st.link_base(l) + 2;
+
+    // ---- nonnegative rows: b - A v >= 0 ----
+    let p2 = phase == Phase::Objective;
+    // C0 >= 0 (19e) in phase 2; NOMA's C0 is the (free) smallest slack.
+    let r = t.row(if p2 && st.scheme != Scheme::Noma {
+        0.0
+    } else {
+        BIG
+    });
+    t.push(r, obj, -1.0);
+    if st.has_split() {
+        for u in 0..k {
+            let r = t.row(0.0); // C_k >= 0 (19e)
+            t.push(r, split(u), -1.0);
+        }
+    }
+    // power budget (19f): sum_s pi_s <= 1
+    let r = t.row(1.0);
+    for s in 0..st.n_streams {
+        t.push(r, pi(s), 1.0);
+    }
+    // first-order bounds (28-29): th - (S/v)(2 Re(w^H x) - y) <= 1/v
+    for (l, (link, val)) in st.links.iter().zip(&vals).enumerate() {
+        let s_n = val.sinr;
+        let v_n = 1.0 + s_n;
+        let r = t.row(1.0 / v_n);
+        t.push(r, theta(l), 1.0);
+        let u2 = val.signal.norm_sqr();
+        let coef = s_n / v_n;
+        let g = &np.g[link.user];
+        for a in 0..m {
+            let w = if u2 > 0.0 && s_n > 1e-14 {
+                g[a] * val.signal * (amp[link.stream] / u2)
+            } else {
+                C::new(0.0, 0.0)
+            };
+            t.push(r, xr(link.stream, a), -2.0 * coef * w.re);
+            t.push(r, xim(link.stream, a), -2.0 * coef * w.im);
+        }
+        t.push(r, yv(l), coef);
+    }
+    // rate rows (19b, 19d / 23a, 26a)
+    match st.scheme {
+        Scheme::Rsma | Scheme::Mulp => {
+            for u in 0..k {
+                // C0 + sum_j C_j <= alpha^c_u
+                let r = t.row(0.0);
+                t.push(r, obj, if p2 { 1.0 } else { 0.0 });
+                if st.has_split() {
+                    for j in 0..k {
+                        t.push(r, split(j), 1.0);
+                    }
+                }
+                t.push(r, alpha(u), -1.0);
+            }
+            for u in 0..k {
+                // C_u + alpha_u >= R^th_u (+ t in phase 1)
+                let r = t.row(-(np.rth[u] + if p2 { margin } else { 0.0 }));
+                if st.has_split() {
+                    t.push(r, split(u), -1.0);
+                }
+                t.push(r, alpha(k + u), -1.0);
+                t.push(r, obj, if p2 { 0.0 } else { 1.0 });
+            }
+        }
+        Scheme::Noma => {
+            for (l, link) in st.links.iter().enumerate() {
+                // alpha_l >= R^th + C0 (the model rides in every stream)
+                let r = t.row(-(np.rth[link.demand_of] + margin));
+                t.push(r, obj, 1.0);
+                t.push(r, alpha(l), -1.0);
+            }
+        }
+    }
+    // links without interferers: y - e sum_E pi - 1/xi >= 0 as a plain row
+    for (l, (link, val)) in st.links.iter().zip(&vals).enumerate() {
+        if link.interferers.is_empty() {
+            let e = np.err_var[link.user] / val.xi;
+            let r = t.row(-1.0 / val.xi);
+            t.push(r, yv(l), -1.0);
+            for &s in &link.error_streams {
+                t.push(r, pi(s), e);
+            }
+        }
+    }
+    let n_nonneg = t.b.len();
+    cones.push(SupportedConeT::NonnegativeConeT(n_nonneg));
+
+    // ---- stream powers: pi_s >= a_s^2 ||x_s||^2 ----
+    for s in 0..st.n_streams {
+        let r0 = t.row(1.0);
+        t.push(r0, pi(s), -1.0);
+        let r1 = t.row(-1.0);
+        t.push(r1, pi(s), -1.0);
+        for a in 0..m {
+            let r = t.row(0.0);
+            t.push(r, xr(s, a), -2.0 * amp[s]);
+            let r = t.row(0.0);
+            t.push(r, xim(s, a), -2.0 * amp[s]);
+        }
+        cones.push(SupportedConeT::SecondOrderConeT(2 + 2 * m));
+    }
+
+    // ---- interference (25b/26d): y - e sum_E pi - 1/xi >= sum_I |c g^H x_i|^2 ----
+    for (l, (link, val)) in st.links.iter().zip(&vals).enumerate() {
+        if link.interferers.is_empty() {
+            continue;
+        }
+        let d = 1.0 / val.xi;
+        let e = np.err_var[link.user] / val.xi;
+        let r0 = t.row(1.0 - d);
+        t.push(r0, yv(l), -1.0);
+        for &s in &link.error_streams {
+            t.push(r0, pi(s), e);
+        }
+        let r1 = t.row(-1.0 - d);
+        t.push(r1, yv(l), -1.0);
+        for &s in &link.error_streams {
+            t.push(r1, pi(s), e);
+        }
+        let g = &np.g[link.user];
+        for &i in &link.interferers {
+            let c = 2.0 * amp[i] / val.xi.sqrt();
+            let rre = t.row(0.0);
+            let rim = t.row(0.0);
+            for a in 0..m {
+                // conj(g) x = (gr xr + gi xi) + j (gr xi - gi xr)
+                t.push(rre, xr(i, a), -c * g[a].re);
+                t.push(rre, xim(i, a), -c * g[a].im);
+                t.push(rim, xim(i, a), -c * g[a].re);
+                t.push(rim, xr(i, a), c * g[a].im);
+            }
+        }
+        cones.push(SupportedConeT::SecondOrderConeT(
+            2 + 2 * link.interferers.len(),
+        ));
+    }
+
+    // ---- exponential cones (24a/26b): th >= exp(ln2 (alpha - log2 v)) ----
+    for (l, val) in vals.iter().enumerate() {
+        let lv = (1.0 + val.sinr).log2();
+        let r = t.row(-LN2 * lv);
+        t.push(r, alpha(l), -LN2);
+        t.row(1.0);
+        let r = t.row(0.0);
+        t.push(r, theta(l), -1.0);
+        cones.push(SupportedConeT::ExponentialConeT());
+    }
+
+    let mrows = t.b.len();
+    let a = CscMatrix::new_from_triplets(mrows, n, t.i, t.j, t.v);
+    let mut qv = vec![0.0; n];
+    qv[obj] = -1.0;
+    if p2 {
+        for u in 0..k {
+            qv[pi(st.private_stream(u))] += penalty[u];
+        }
+    }
+    ConicData {
+        q: qv,
+        a,
+        b: t.b,
+        cones,
+        amp,
+    }
+}
+
+/// One logged SCA iteration.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct IterationLog {
+    /// 1 = feasibility phase (value = smallest demand slack, bit/s/Hz),
+    /// 2 = objective phase (value = C0 minus penalty, bit/s/Hz, from scratch).
+    pub phase: u8,
+    /// Objective value after the iteration.
+    pub value: f64,
+}
+
+/// Result of the SCA from one start.
+#[derive(Debug, Clone)]
+pub(crate) struct ScaRun {
+    pub q: Vec<Vec<C>>,
+    /// C0 - penalty (bit/s/Hz) at `q`, from scratch.
+    pub objective: f64,
+    pub feasible: bool,
+    pub iterations: usize,
+    pub log: Vec<IterationLog>,
+    /// Set when the start failed for a reason other than infeasibility.
+    pub failure: Option<String>,
+}
+
+fn conic_settings(s: &SolverSettings) -> DefaultSettings<f64> {
+    DefaultSettingsBuilder::default()
+        .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
+        .max_iter(s.conic_max_iter)
+        .tol_gap_abs(s.conic_tolerance)
+        .tol_gap_rel(s.conic_tolerance)
+        .tol_feas(s.conic_tolerance)
+        .build()
+        .expect("static Clarabel settings are valid")
+}
+
+fn penalised(st: &Structure, q: &[Vec<C>], c0: f64, penalty: &[f64]) -> f64 {
+    c0 - (0..st.k)
+        .map(|u| penalty[u] * norm2(&q[st.private_stream(u)]))
+        .sum::<f64>()
+}
+
+/// Run Algorithm 2 (with the feasibility phase in front) from `start`.
+pub(crate) fn run(
+    st: &Structure,
+    np: &NormalizedProblem,
+    start: Vec<Vec<C>>,
+    penalty: &[f64],
+    settings: &SolverSettings,
+) -> Result<ScaRun, DownlinkError> {
+    let margin = settings.demand_margin;
+    let mut q = start;
+    // Power budget: scale a start that exceeds it (starts are built to use it exactly).
+    let total: f64 = q.iter().map(|v| norm2(v)).sum();
+    if total > 1.0 {
+        let f = total.sqrt();
+        q.iter_mut()
+            .for_each(|v| v.iter_mut().for_each(|c| *c /= f));
+    }
+    let (c0, feas) = point_objective(st, np, &q, margin);
+    let mut phase = if feas || st.scheme == Scheme::Noma {
+        Phase::Objective
+    } else {
+        Phase::Feasibility
+    };
+    let mut value = if phase == Phase::Objective {
+        penalised(st, &q, c0, penalty)
+    } else {
+        f64::NEG_INFINITY
+    };
+    let mut log = Vec::new();
+    let mut solver: Option<DefaultSolver<f64>> = None;
+    let mut solver_phase = phase;
+    let mut iterations = 0;
+    let mut failure = None;
+    for it in 0..settings.max_sca_iterations {
+        let data = build(st, np, &q, phase, penalty, margin);
+        let need_new = solver.is_none();
+        if need_new {
+            let p = CscMatrix::<f64>::zeros((data.q.len(), data.q.len()));
+            let s = DefaultSolver::new(
+                &p,
+                &data.q,
+                &data.a,
+                &data.b,
+                &data.cones,
+                conic_settings(settings),
+            )
+            .map_err(|e| DownlinkError::Solver(e.to_string()))?;
+            solver = Some(s);
+            solver_phase = phase;
+        } else if let Some(s) = solver.as_mut() {
+            let _ = solver_phase;
+            s.update_q(&data.q)
+                .and_then(|_| s.update_A(&data.a))
+                .and_then(|_| s.update_b(&data.b))
+                .map_err(|e| DownlinkError::Solver(format!("data update: {e:?}")))?;
+        }
+        let s = solver.as_mut().expect("solver set above");
+        s.solve();
+        let status = s.solution.status;
+        iterations = it + 1;
+        if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+            if it == 0 || phase == Phase::Feasibility {
+                failure = Some(format!(
+                    "conic subproblem status {status:?} at SCA iteration {}",
+                    it + 1
+                ));
+            }
+            break;
+        }
+        let x = &s.solution.x;
+        let mut qn = Vec::with_capacity(st.n_streams);
+        for sidx in 0..st.n_streams {
+            let base = st.stream_base(sidx) + 1;
+            qn.push(
+                (0..st.m)
+                    .map(|a| C::new(x[base + 2 * a], x[base + 2 * a + 1]) * data.amp[sidx])
+                    .collect::<Vec<_>>(),
+            );
+        }
+        // guard the budget against solver tolerance
+        let total: f64 = qn.iter().map(|v| norm2(v)).sum();
+        if total > 1.0 {
+            let f = total.sqrt();
+            qn.iter_mut()
+                .for_each(|v| v.iter_mut().for_each(|c| *c /= f));
+        }
+        let (c0n, feasn) = point_objective(st, np, &qn, margin);
+        match phase {
+            Phase::Feasibility => {
+                let slack = x[0];
+                log.push(IterationLog {
+                    phase: 1,
+                    value: slack,
+                });
+                let prev = value;
+                q = qn;
+                if feasn {
+                    phase = Phase::Objective;
+                    value = penalised(st, &q, c0n, penalty);
+                    log.push(IterationLog { phase: 2, value });
+                } else {
+                    value = slack;
+                    if (slack - prev).abs() <= settings.tolerance * slack.abs().max(1.0) {
+                        break; // converged without reaching feasibility
+                    }
+                }
+            }
+            Phase::Objective => {
+                let vn = penalised(st, &qn, c0n, penalty);
+                let needs_feas = st.scheme != Scheme::Noma;
+                if (needs_feas && !feasn) || vn < value - 1e-9 * value.abs().max(1.0) {
+                    break; // numerical trouble: keep the last good point
+                }
+                let done = (vn - value).abs() <= settings.tolerance * vn.abs().max(1.0);
+                q = qn;
+                value = vn;
+                log.push(IterationLog { phase: 2, value });
+                if done {
+                    break;
+                }
+            }
+        }
+    }
+    let (c0, feasible) = point_objective(st, np, &q, 0.0);
+    let feasible = feasible && phase == Phase::Objective && failure.is_none();
+    Ok(ScaRun {
+        objective: if feasible {
+            penalised(st, &q, c0, penalty)
+        } else {
+            f64::NEG_INFINITY
+        },
+        q,
+        feasible,
+        iterations,
+        log,
+        failure,
+    })
+}

@@ -1,0 +1,87 @@
+//! Solver settings with defaults and a builder (in the style of Clarabel's `DefaultSettings`).
+
+/// Settings of the SCA solver. Build with [`SolverSettings::builder`] or use `default()`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SolverSettings {
+    /// Maximum SCA iterations per start (Algorithm 2's N), phase 1 and phase 2 together.
+    pub max_sca_iterations: usize,
+    /// Stopping rule of Algorithm 2: stop when the objective (bit/s/Hz) changes by less than
+    /// `tolerance * max(1, |objective|)` between two iterations.
+    pub tolerance: f64,
+    /// Number of deterministic cold starts (see [`crate::starts`]); at least 1.
+    pub starts: usize,
+    /// RS only: also start from the best MU-LP solution (C_k = 0), which guarantees RS >= MU-LP.
+    pub rs_from_mulp: bool,
+    /// Weight Q_h of the CSIT-error penalty Q_h * sum_k Gamma-hat_k of (20a); 0 disables it.
+    /// The penalty (watts) is subtracted from the per-slot objective C0 in bit/s/Hz.
+    pub q_h: f64,
+    /// Threads for parallel starts (1 = sequential, 0 = rayon's global pool).
+    pub threads: usize,
+    /// Margin (bit/s/Hz) added to the unicast demands inside the subproblem so that the
+    /// from-scratch rates meet the demands despite conic-solver tolerances.
+    pub demand_margin: f64,
+    /// Clarabel's interior-point iteration limit per subproblem.
+    pub conic_max_iter: u32,
+    /// Clarabel's gap/feasibility tolerances.
+    pub conic_tolerance: f64,
+}
+
+impl Default for SolverSettings {
+    fn default() -> Self {
+        SolverSettings {
+            max_sca_iterations: 60,
+            tolerance: 1e-5,
+            starts: 3,
+            rs_from_mulp: true,
+            q_h: 0.0,
+            threads: 1,
+            demand_margin: 1e-7,
+            conic_max_iter: 100,
+            conic_tolerance: 1e-8,
+        }
+    }
+}
+
+impl SolverSettings {
+    /// A builder starting from the defaults.
+    pub fn builder() -> SolverSettingsBuilder {
+        SolverSettingsBuilder {
+            s: SolverSettings::default(),
+        }
+    }
+}
+
+/// Builder of [`SolverSettings`].
+#[derive(Debug, Clone)]
+pub struct SolverSettingsBuilder {
+    s: SolverSettings,
+}
+
+macro_rules! setter {
+    ($name:ident, $t:ty) => {
+        #[doc = concat!("Set `", stringify!($name), "`.")]
+        pub fn $name(mut self, v: $t) -> Self {
+            self.s.$name = v;
+            self
+        }
+    };
+}
+
+impl SolverSettingsBuilder {
+    setter!(max_sca_iterations, usize);
+    setter!(tolerance, f64);
+    setter!(starts, usize);
+    setter!(rs_from_mulp, bool);
+    setter!(q_h, f64);
+    setter!(threads, usize);
+    setter!(demand_margin, f64);
+    setter!(conic_max_iter, u32);
+    setter!(conic_tolerance, f64);
+
+    /// Finish; clamps `starts` to at least 1 and `max_sca_iterations` to at least 1.
+    pub fn build(mut self) -> SolverSettings {
+        self.s.starts = self.s.starts.max(1);
+        self.s.max_sca_iterations = self.s.max_sca_iterations.max(1);
+        self.s
+    }
+}

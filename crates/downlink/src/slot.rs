@@ -1,0 +1,248 @@
+//! Per-slot solve: multi-start SCA for one scheme, best feasible start wins.
+
+use std::time::Instant;
+
+use num_complex::Complex64 as C;
+use rayon::prelude::*;
+
+use crate::error::DownlinkError;
+use crate::problem::{NormalizedProblem, Scheme, SlotProblem};
+use crate::rates::{self, Precoders};
+use crate::sca::{self, IterationLog, ScaRun, Structure};
+use crate::settings::SolverSettings;
+use crate::starts;
+
+/// Solution of one slot (all rates in bit/s, recomputed from scratch from the precoders by
+/// [`rates::evaluate`], so the reported C0 is exactly what the precoders achieve).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SlotSolution {
+    /// Scheme solved.
+    pub scheme: Scheme,
+    /// True when some start met every unicast demand (19b) within the power budget (19f).
+    pub feasible: bool,
+    /// Multicast rate C0 (bit/s); 0 when infeasible.
+    pub multicast_bps: f64,
+    /// min_k R^c_k (bit/s); None for NOMA or when infeasible.
+    pub common_rate_bps: Option<f64>,
+    /// C_k (bit/s); None for NOMA or when infeasible.
+    pub common_split_bps: Option<Vec<f64>>,
+    /// R^p_k (bit/s); empty when infeasible.
+    pub private_bps: Vec<f64>,
+    /// Precoders (physical, sqrt(W)); None when infeasible.
+    pub precoders: Option<Precoders>,
+    /// The (20a) penalty Q_h sum_k Gamma-hat_k of the returned precoders (0 when Q_h = 0).
+    pub penalty: f64,
+    /// SCA iterations of the winning start.
+    pub iterations: usize,
+    /// SCA iterations summed over all starts.
+    pub total_iterations: usize,
+    /// Per-SCA-iteration log of the winning start (Fig 10).
+    pub log: Vec<IterationLog>,
+    /// Starts tried / feasible.
+    pub starts_tried: usize,
+    /// Starts that ended feasible.
+    pub starts_feasible: usize,
+    /// NOMA decoding order (ascending ||h_k||).
+    pub decoding_order: Option<Vec<usize>>,
+    /// Why it is infeasible (None when feasible).
+    pub infeasible_reason: Option<String>,
+    /// Wall-clock time of the solve.
+    pub solve_seconds: f64,
+}
+
+/// Maximise C0 for one slot (problem 19/20 restricted to one slot, solved by eqs 22-30).
+pub fn solve_slot(
+    problem: &SlotProblem,
+    settings: &SolverSettings,
+) -> Result<SlotSolution, DownlinkError> {
+    solve_slot_with_starts(problem, settings, &[])
+}
+
+/// As [`solve_slot`], with extra starts (e.g. the neighbouring slot's precoders) tried first.
+pub fn solve_slot_with_starts(
+    problem: &SlotProblem,
+    settings: &SolverSettings,
+    extra_starts: &[Precoders],
+) -> Result<SlotSolution, DownlinkError> {
+    let t0 = Instant::now();
+    let np = problem.normalize()?;
+    let sqrt_p = problem.power_w().sqrt();
+    let penalty = penalty_coefficients(problem, settings);
+    let mut start_list: Vec<Vec<Vec<C>>> = Vec::new();
+    for p in extra_starts {
+        if let Some(q) = to_normalized(problem.scheme, p, sqrt_p, np.k(), np.m) {
+            start_list.push(q);
+        }
+    }
+    let mut total_iterations = 0;
+    if problem.scheme == Scheme::Rsma && settings.rs_from_mulp {
+        // RS from the MU-LP solution (C_k = 0): RS can never end below MU-LP.
+        let mut mp = np.clone();
+        mp.scheme = Scheme::Mulp;
+        let (best, runs) = multi_start(&mp, &start_list, &penalty, settings)?;
+        total_iterations += runs.iter().map(|r| r.iterations).sum::<usize>();
+        if let Some(b) = best {
+            start_list.insert(0, b.q);
+        }
+    }
+    let (best, runs) = multi_start(&np, &start_list, &penalty, settings)?;
+    total_iterations += runs.iter().map(|r| r.iterations).sum::<usize>();
+    let starts_tried = runs.len();
+    let starts_feasible = runs.iter().filter(|r| r.feasible).count();
+    let order = sca::Structure::new(&np).order;
+    let mut sol = SlotSolution {
+        scheme: problem.scheme,
+        feasible: false,
+        multicast_bps: 0.0,
+        common_rate_bps: None,
+        common_split_bps: None,
+        private_bps: Vec::new(),
+        precoders: None,
+        penalty: 0.0,
+        iterations: 0,
+        total_iterations,
+        log: Vec::new(),
+        starts_tried,
+        starts_feasible,
+        decoding_order: order,
+        infeasible_reason: None,
+        solve_seconds: 0.0,
+    };
+    match best {
+        Some(run) => {
+            let pre = to_physical(problem.scheme, &run.q, sqrt_p);
+            let rep = rates::evaluate(problem, &pre)?;
+            if rep.feasible {
+                sol.feasible = true;
+                sol.multicast_bps = rep.multicast_bps;
+                sol.common_rate_bps = rep.common_rate_bps;
+                sol.common_split_bps = if problem.scheme == Scheme::Noma {
+                    None
+                } else {
+                    rep.split_bps
+                };
+                sol.private_bps = rep.private_bps;
+                sol.penalty = physical_penalty(problem, &pre, settings);
+                sol.precoders = Some(pre);
+                sol.iterations = run.iterations;
+                sol.log = run.log;
+            } else {
+                sol.infeasible_reason =
+                    Some("the best start failed the from-scratch demand check (numerical)".into());
+            }
+        }
+        None => {
+            let fail = runs.iter().filter_map(|r| r.failure.clone()).next();
+            sol.infeasible_reason = Some(match fail {
+                Some(f) if starts_feasible == 0 && runs.iter().all(|r| r.failure.is_some()) => {
+                    format!("every start failed: {f}")
+                }
+                _ => "no start met the unicast demands within the power budget \
+                      (the feasibility phase converged with a negative slack)"
+                    .into(),
+            });
+            sol.log = runs.first().map(|r| r.log.clone()).unwrap_or_default();
+        }
+    }
+    sol.solve_seconds = t0.elapsed().as_secs_f64();
+    Ok(sol)
+}
+
+/// Linear cost per unit of normalised private power implementing Q_h Gamma-hat_k of (20a):
+/// Gamma-hat_k = eps_k^2 ||p_k||^2 ||h_k||^2 = eps_k^2 P ||h_k||^2 ||q_k||^2.
+fn penalty_coefficients(problem: &SlotProblem, settings: &SolverSettings) -> Vec<f64> {
+    let p = problem.power_w();
+    problem
+        .channels
+        .iter()
+        .zip(&problem.csit_error)
+        .map(|(h, &e)| settings.q_h * e * e * p * crate::linalg::norm2(h))
+        .collect()
+}
+
+fn physical_penalty(problem: &SlotProblem, pre: &Precoders, settings: &SolverSettings) -> f64 {
+    if settings.q_h == 0.0 {
+        return 0.0;
+    }
+    (0..problem.users())
+        .map(|u| {
+            settings.q_h
+                * crate::csit::gamma_hat(
+                    problem.csit_error[u],
+                    crate::linalg::norm2(&pre.private[u]),
+                    &problem.channels[u],
+                )
+        })
+        .sum()
+}
+
+fn multi_start(
+    np: &NormalizedProblem,
+    extra: &[Vec<Vec<C>>],
+    penalty: &[f64],
+    settings: &SolverSettings,
+) -> Result<(Option<ScaRun>, Vec<ScaRun>), DownlinkError> {
+    let st = Structure::new(np);
+    let mut list: Vec<Vec<Vec<C>>> = extra
+        .iter()
+        .filter(|q| q.len() == st.n_streams)
+        .cloned()
+        .collect();
+    for r in starts::recipes(np.scheme, settings.starts) {
+        list.push(starts::build(np, &r));
+    }
+    let runs: Vec<Result<ScaRun, DownlinkError>> = if settings.threads == 1 || list.len() == 1 {
+        list.into_iter()
+            .map(|q| sca::run(&st, np, q, penalty, settings))
+            .collect()
+    } else {
+        list.into_par_iter()
+            .map(|q| sca::run(&st, np, q, penalty, settings))
+            .collect()
+    };
+    let runs: Vec<ScaRun> = runs.into_iter().collect::<Result<_, _>>()?;
+    let best = runs
+        .iter()
+        .filter(|r| r.feasible)
+        .max_by(|a, b| {
+            a.objective
+                .partial_cmp(&b.objective)
+                .unwrap_or(std::cmp::Ordering::Equal)
+        })
+        .cloned();
+    Ok((best, runs))
+}
+
+fn to_physical(scheme: Scheme, q: &[Vec<C>], sqrt_p: f64) -> Precoders {
+    let scale = |v: &Vec<C>| v.iter().map(|c| c * sqrt_p).collect::<Vec<_>>();
+    match scheme {
+        Scheme::Noma => Precoders {
+            common: None,
+            private: q.iter().map(scale).collect(),
+        },
+        _ => Precoders {
+            common: Some(scale(&q[0])),
+            private: q[1..].iter().map(scale).collect(),
+        },
+    }
+}
+
+fn to_normalized(
+    scheme: Scheme,
+    p: &Precoders,
+    sqrt_p: f64,
+    k: usize,
+    m: usize,
+) -> Option<Vec<Vec<C>>> {
+    if p.private.len() != k || p.private.iter().any(|v| v.len() != m) {
+        return None;
+    }
+    let scale = |v: &Vec<C>| v.iter().map(|c| c / sqrt_p).collect::<Vec<_>>();
+    let mut out = Vec::new();
+    if scheme != Scheme::Noma {
+        let c = p.common.as_ref().filter(|c| c.len() == m)?;
+        out.push(scale(c));
+    }
+    out.extend(p.private.iter().map(scale));
+    Some(out)
+}
