@@ -1,0 +1,222 @@
+//! Controller settings with documented defaults and a builder (Clarabel style).
+
+use crate::dynamics::YawModel;
+use crate::error::{PlatoonError, Result};
+use serde::{Deserialize, Serialize};
+
+/// NLP backend of the NMPC.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Backend {
+    /// IPOPT 3.x (interior point, MUMPS) through its C interface, exact Hessian.
+    #[default]
+    Ipopt,
+    /// optimization_engine (PANOC inside an augmented Lagrangian).
+    Open,
+}
+
+impl std::str::FromStr for Backend {
+    type Err = PlatoonError;
+    fn from_str(s: &str) -> Result<Self> {
+        match s.to_ascii_lowercase().as_str() {
+            "ipopt" => Ok(Self::Ipopt),
+            "open" | "optimization_engine" => Ok(Self::Open),
+            o => Err(PlatoonError::invalid(
+                "solver",
+                format!("unknown backend `{o}`; use `ipopt` or `open`"),
+            )),
+        }
+    }
+}
+
+/// IPOPT options used per NMPC step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IpoptOptions {
+    /// Convergence tolerance `tol` (the paper's epsilon_p = 1e-5 is the default).
+    pub tol: f64,
+    /// Maximum iterations per NMPC step (the paper's M_p).
+    pub max_iter: i32,
+    /// Initial barrier parameter; small values suit a warm start near the solution.
+    pub mu_init: f64,
+    /// Pass the previous step's shifted multipliers (IPOPT `warm_start_init_point`).
+    pub warm_start_multipliers: bool,
+    /// Wall-clock limit per solve (s); a solve that hits it counts as failed.
+    pub max_cpu_time: f64,
+}
+
+impl Default for IpoptOptions {
+    fn default() -> Self {
+        Self {
+            tol: 1e-5,
+            max_iter: 100,
+            mu_init: 1e-2,
+            warm_start_multipliers: false,
+            max_cpu_time: 1.0,
+        }
+    }
+}
+
+/// optimization_engine options.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct OpenOptions {
+    /// Fixed-point residual tolerance of PANOC (epsilon).
+    pub tol: f64,
+    /// Constraint-violation tolerance of the augmented Lagrangian (delta).
+    pub constraint_tol: f64,
+    pub max_outer_iterations: usize,
+    pub max_inner_iterations: usize,
+    pub lbfgs_memory: usize,
+    pub initial_penalty: f64,
+}
+
+impl Default for OpenOptions {
+    fn default() -> Self {
+        Self {
+            tol: 1e-4,
+            constraint_tol: 1e-3,
+            max_outer_iterations: 20,
+            max_inner_iterations: 500,
+            lbfgs_memory: 10,
+            initial_penalty: 100.0,
+        }
+    }
+}
+
+/// NMPC settings (eq 31). Defaults are the project's documented choices (docs/model/platoon.md).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Settings {
+    /// Prediction horizon zeta (steps).
+    pub horizon: usize,
+    /// Quadratic-form state weight on (x, y, phi, v) - ref (eq 31, spec section 9).
+    pub q_z: [f64; 4],
+    /// Input weight on (a, delta).
+    pub q_u: [f64; 2],
+    /// Input-rate weight on u(j) - u(j-1).
+    pub q_du: [f64; 2],
+    /// Design margin between polytopes in the MPC (m).
+    pub d_min: f64,
+    pub yaw_model: YawModel,
+    pub backend: Backend,
+    /// Drop pair constraints (per pair and stage) whose warm-start distance exceeds
+    /// `prune_margin`; every solution is checked on all pairs and re-solved with the
+    /// violated pairs added, so pruning never admits a collision.
+    pub prune: bool,
+    pub prune_margin: f64,
+    pub ipopt: IpoptOptions,
+    pub open: OpenOptions,
+}
+
+impl Default for Settings {
+    fn default() -> Self {
+        Self {
+            horizon: 10,
+            q_z: [1.0, 100.0, 1.0, 0.1],
+            q_u: [1.0, 1.0],
+            q_du: [1.0, 1.0],
+            d_min: 0.3,
+            yaw_model: YawModel::Standard,
+            backend: Backend::Ipopt,
+            prune: true,
+            prune_margin: 4.0,
+            ipopt: IpoptOptions::default(),
+            open: OpenOptions::default(),
+        }
+    }
+}
+
+impl Settings {
+    pub fn builder() -> SettingsBuilder {
+        SettingsBuilder {
+            s: Settings::default(),
+        }
+    }
+
+    pub fn validate(&self) -> Result<()> {
+        if !(2..=200).contains(&self.horizon) {
+            return Err(PlatoonError::invalid(
+                "horizon",
+                format!("must be in 2..=200 steps, got {}", self.horizon),
+            ));
+        }
+        let nonneg = |name: &str, v: &[f64]| -> Result<()> {
+            if v.iter().all(|w| w.is_finite() && *w >= 0.0) {
+                Ok(())
+            } else {
+                Err(PlatoonError::invalid(
+                    name,
+                    format!("weights must be finite and >= 0, got {v:?}"),
+                ))
+            }
+        };
+        nonneg("q_z", &self.q_z)?;
+        nonneg("q_u", &self.q_u)?;
+        nonneg("q_du", &self.q_du)?;
+        if !(self.d_min.is_finite() && self.d_min >= 0.0) {
+            return Err(PlatoonError::invalid(
+                "d_min",
+                format!("must be >= 0, got {}", self.d_min),
+            ));
+        }
+        if !(self.prune_margin.is_finite() && self.prune_margin > self.d_min) {
+            return Err(PlatoonError::invalid("prune_margin", "must exceed d_min"));
+        }
+        if !(self.ipopt.tol > 0.0 && self.ipopt.max_iter > 0 && self.ipopt.max_cpu_time > 0.0) {
+            return Err(PlatoonError::invalid(
+                "ipopt",
+                "tol, max_iter and max_cpu_time must be positive",
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// Builder for [`Settings`]; `build` validates.
+#[derive(Debug, Clone)]
+pub struct SettingsBuilder {
+    s: Settings,
+}
+
+impl SettingsBuilder {
+    pub fn horizon(mut self, n: usize) -> Self {
+        self.s.horizon = n;
+        self
+    }
+    pub fn weights(mut self, q_z: [f64; 4], q_u: [f64; 2], q_du: [f64; 2]) -> Self {
+        self.s.q_z = q_z;
+        self.s.q_u = q_u;
+        self.s.q_du = q_du;
+        self
+    }
+    pub fn d_min(mut self, d: f64) -> Self {
+        self.s.d_min = d;
+        self
+    }
+    pub fn yaw_model(mut self, m: YawModel) -> Self {
+        self.s.yaw_model = m;
+        self
+    }
+    pub fn backend(mut self, b: Backend) -> Self {
+        self.s.backend = b;
+        self
+    }
+    pub fn prune(mut self, on: bool) -> Self {
+        self.s.prune = on;
+        self
+    }
+    pub fn prune_margin(mut self, m: f64) -> Self {
+        self.s.prune_margin = m;
+        self
+    }
+    pub fn ipopt(mut self, o: IpoptOptions) -> Self {
+        self.s.ipopt = o;
+        self
+    }
+    pub fn open(mut self, o: OpenOptions) -> Self {
+        self.s.open = o;
+        self
+    }
+    pub fn build(self) -> Result<Settings> {
+        self.s.validate()?;
+        Ok(self.s)
+    }
+}
