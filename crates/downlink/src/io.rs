@@ -1,1 +1,305 @@
-//! todo
+//! JSON interface of `rsma-iov downlink solve|latency` (see docs/model/downlink.md).
+//!
+//! Parsing goes through `serde_json::Value` and hand-written field checks so that every error
+//! names the field (`slots[3].channels[1][0]`) and says what is expected.
+
+use num_complex::Complex64 as C;
+use serde_json::{json, Map, Value};
+
+use crate::error::DownlinkError;
+use crate::latency::LatencySolution;
+use crate::problem::{Scheme, SlotProblem};
+use crate::slot::SlotSolution;
+
+/// A multi-slot latency case.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LatencyCase {
+    /// Scheme of every slot.
+    pub scheme: Scheme,
+    /// Slot length Delta t in seconds.
+    pub dt: f64,
+    /// Model size B0 in bits.
+    pub model_bits: f64,
+    /// The slots.
+    pub slots: Vec<SlotProblem>,
+}
+
+/// Parse JSON text, with a readable message on malformed input.
+pub fn parse_json(text: &str) -> Result<Value, DownlinkError> {
+    serde_json::from_str(text).map_err(|e| {
+        DownlinkError::Parse(format!(
+            "not valid JSON ({e}); note that NaN and Infinity are not JSON numbers: use finite values"
+        ))
+    })
+}
+
+/// Parse a single-slot case `{"scheme", "bandwidth_hz", "noise_psd_dbm_hz", "power_dbm",
+/// "channels", "csit_error"?, "unicast_min_bps"}`.
+pub fn parse_slot_case(text: &str) -> Result<SlotProblem, DownlinkError> {
+    let v = parse_json(text)?;
+    slot_from_value(&v, "", None)
+}
+
+/// Parse a latency case `{"scheme", "dt", "model_bits", "slots": [case, ...]}`.
+pub fn parse_latency_case(text: &str) -> Result<LatencyCase, DownlinkError> {
+    let v = parse_json(text)?;
+    let obj = as_object(&v, "")?;
+    let scheme = scheme_field(obj, "", "scheme")?.ok_or_else(|| missing("", "scheme"))?;
+    let dt = number(obj, "", "dt")?;
+    if dt <= 0.0 {
+        return Err(DownlinkError::invalid(
+            "dt",
+            format!("{dt} must be > 0 seconds"),
+        ));
+    }
+    let model_bits = number(obj, "", "model_bits")?;
+    if model_bits < 0.0 {
+        return Err(DownlinkError::invalid(
+            "model_bits",
+            format!("{model_bits} must be >= 0 bits"),
+        ));
+    }
+    let slots_v = obj.get("slots").ok_or_else(|| missing("", "slots"))?;
+    let arr = slots_v.as_array().ok_or_else(|| {
+        DownlinkError::invalid("slots", "must be an array of per-slot case objects")
+    })?;
+    if arr.is_empty() {
+        return Err(DownlinkError::invalid("slots", "needs at least one slot"));
+    }
+    let slots = arr
+        .iter()
+        .enumerate()
+        .map(|(i, s)| slot_from_value(s, &format!("slots[{i}]."), Some(scheme)))
+        .collect::<Result<Vec<_>, _>>()?;
+    Ok(LatencyCase {
+        scheme,
+        dt,
+        model_bits,
+        slots,
+    })
+}
+
+/// Build a [`SlotProblem`] from a JSON object; `prefix` is prepended to field names in errors;
+/// `default_scheme` is used when the object has no "scheme" (latency slots).
+pub fn slot_from_value(
+    v: &Value,
+    prefix: &str,
+    default_scheme: Option<Scheme>,
+) -> Result<SlotProblem, DownlinkError> {
+    let obj = as_object(v, prefix)?;
+    let scheme = match scheme_field(obj, prefix, "scheme")? {
+        Some(s) => {
+            if let Some(d) = default_scheme {
+                if d != s {
+                    return Err(DownlinkError::invalid(
+                        format!("{prefix}scheme"),
+                        format!(
+                            "\"{}\" differs from the top-level scheme \"{}\"",
+                            s.name(),
+                            d.name()
+                        ),
+                    ));
+                }
+            }
+            s
+        }
+        None => default_scheme.ok_or_else(|| missing(prefix, "scheme"))?,
+    };
+    let bandwidth_hz = number(obj, prefix, "bandwidth_hz")?;
+    let noise_psd_dbm_hz = number(obj, prefix, "noise_psd_dbm_hz")?;
+    let power_dbm = number(obj, prefix, "power_dbm")?;
+    let ch = obj
+        .get("channels")
+        .ok_or_else(|| missing(prefix, "channels"))?;
+    let rows = ch.as_array().ok_or_else(|| {
+        DownlinkError::invalid(
+            format!("{prefix}channels"),
+            "must be a K x M array of [re, im] pairs",
+        )
+    })?;
+    let mut channels = Vec::with_capacity(rows.len());
+    for (k, row) in rows.iter().enumerate() {
+        let field = format!("{prefix}channels[{k}]");
+        let entries = row.as_array().ok_or_else(|| {
+            DownlinkError::invalid(&field, "must be an array of M [re, im] pairs")
+        })?;
+        let mut h = Vec::with_capacity(entries.len());
+        for (j, e) in entries.iter().enumerate() {
+            let f = format!("{field}[{j}]");
+            let pair = e
+                .as_array()
+                .filter(|p| p.len() == 2)
+                .ok_or_else(|| DownlinkError::invalid(&f, "must be a pair [re, im]"))?;
+            let re = pair[0]
+                .as_f64()
+                .ok_or_else(|| DownlinkError::invalid(format!("{f}[0]"), "must be a number"))?;
+            let im = pair[1]
+                .as_f64()
+                .ok_or_else(|| DownlinkError::invalid(format!("{f}[1]"), "must be a number"))?;
+            h.push(C::new(re, im));
+        }
+        channels.push(h);
+    }
+    let k = channels.len();
+    let unicast_min_bps = number_array(obj, prefix, "unicast_min_bps")?
+        .ok_or_else(|| missing(prefix, "unicast_min_bps"))?;
+    let csit_error = number_array(obj, prefix, "csit_error")?.unwrap_or_else(|| vec![0.0; k]);
+    let p = SlotProblem {
+        scheme,
+        bandwidth_hz,
+        noise_psd_dbm_hz,
+        power_dbm,
+        channels,
+        csit_error,
+        unicast_min_bps,
+    };
+    p.validate().map_err(|e| with_prefix(e, prefix))?;
+    Ok(p)
+}
+
+fn with_prefix(e: DownlinkError, prefix: &str) -> DownlinkError {
+    match e {
+        DownlinkError::InvalidField { field, reason } => DownlinkError::InvalidField {
+            field: format!("{prefix}{field}"),
+            reason,
+        },
+        DownlinkError::Dimension {
+            field,
+            expected,
+            got,
+        } => DownlinkError::Dimension {
+            field: format!("{prefix}{field}"),
+            expected,
+            got,
+        },
+        other => other,
+    }
+}
+
+fn missing(prefix: &str, name: &str) -> DownlinkError {
+    DownlinkError::invalid(format!("{prefix}{name}"), "is missing")
+}
+
+fn as_object<'a>(v: &'a Value, prefix: &str) -> Result<&'a Map<String, Value>, DownlinkError> {
+    v.as_object().ok_or_else(|| {
+        let name = if prefix.is_empty() {
+            "(top level)".to_string()
+        } else {
+            prefix.trim_end_matches('.').to_string()
+        };
+        DownlinkError::invalid(name, "must be a JSON object")
+    })
+}
+
+fn scheme_field(
+    obj: &Map<String, Value>,
+    prefix: &str,
+    name: &str,
+) -> Result<Option<Scheme>, DownlinkError> {
+    match obj.get(name) {
+        None | Some(Value::Null) => Ok(None),
+        Some(Value::String(s)) => s
+            .parse::<Scheme>()
+            .map(Some)
+            .map_err(|e| with_prefix(e, prefix)),
+        Some(_) => Err(DownlinkError::invalid(
+            format!("{prefix}{name}"),
+            "must be one of \"rsma\", \"mulp\", \"noma\"",
+        )),
+    }
+}
+
+fn number(obj: &Map<String, Value>, prefix: &str, name: &str) -> Result<f64, DownlinkError> {
+    let v = obj.get(name).ok_or_else(|| missing(prefix, name))?;
+    let x = v
+        .as_f64()
+        .ok_or_else(|| DownlinkError::invalid(format!("{prefix}{name}"), "must be a number"))?;
+    if !x.is_finite() {
+        return Err(DownlinkError::invalid(
+            format!("{prefix}{name}"),
+            "must be finite",
+        ));
+    }
+    Ok(x)
+}
+
+fn number_array(
+    obj: &Map<String, Value>,
+    prefix: &str,
+    name: &str,
+) -> Result<Option<Vec<f64>>, DownlinkError> {
+    match obj.get(name) {
+        None | Some(Value::Null) => Ok(None),
+        Some(Value::Array(a)) => a
+            .iter()
+            .enumerate()
+            .map(|(i, x)| {
+                x.as_f64().ok_or_else(|| {
+                    DownlinkError::invalid(format!("{prefix}{name}[{i}]"), "must be a number")
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map(Some),
+        Some(_) => Err(DownlinkError::invalid(
+            format!("{prefix}{name}"),
+            "must be an array with one number per follower",
+        )),
+    }
+}
+
+fn cvec(v: &[C]) -> Value {
+    Value::Array(v.iter().map(|c| json!([c.re, c.im])).collect())
+}
+
+/// JSON of a slot solution (the `downlink solve` output).
+pub fn solution_json(sol: &SlotSolution) -> Value {
+    let noma = sol.scheme == Scheme::Noma;
+    let f = sol.feasible;
+    let precoders = match (&sol.precoders, f) {
+        (Some(p), true) => json!({
+            "common": p.common.as_deref().map(cvec),
+            "private": p.private.iter().map(|v| cvec(v)).collect::<Vec<_>>(),
+        }),
+        _ => Value::Null,
+    };
+    let mut out = json!({
+        "scheme": sol.scheme.name(),
+        "feasible": f,
+        "multicast_bps": if f { json!(sol.multicast_bps) } else { Value::Null },
+        "common_rate_bps": if f && !noma { json!(sol.common_rate_bps) } else { Value::Null },
+        "common_split_bps": if f && !noma { json!(sol.common_split_bps) } else { Value::Null },
+        "private_bps": if f { json!(sol.private_bps) } else { Value::Null },
+        "precoders": precoders,
+        "iterations": sol.iterations,
+        "total_iterations": sol.total_iterations,
+        "starts_tried": sol.starts_tried,
+        "starts_feasible": sol.starts_feasible,
+        "sca_log": sol.log.iter().map(|l| json!({"phase": l.phase, "value_bps_per_hz": l.value})).collect::<Vec<_>>(),
+        "solve_seconds": sol.solve_seconds,
+    });
+    if let Some(map) = out.as_object_mut() {
+        if noma {
+            map.insert("decoding_order".into(), json!(sol.decoding_order));
+        }
+        if sol.penalty != 0.0 {
+            map.insert("penalty".into(), json!(sol.penalty));
+        }
+        if let Some(r) = &sol.infeasible_reason {
+            map.insert("infeasible_reason".into(), json!(r));
+        }
+    }
+    out
+}
+
+/// JSON of a latency solution (the `downlink latency` output).
+pub fn latency_json(sol: &LatencySolution) -> Value {
+    json!({
+        "latency_slots": sol.latency_slots,
+        "latency_s": sol.latency_s,
+        "per_slot_multicast_bps": sol.slots.iter().map(|s| s.multicast_bps).collect::<Vec<_>>(),
+        "feasible": sol.slots.iter().map(|s| s.feasible).collect::<Vec<_>>(),
+        "delivered_bits": sol.delivered_bits,
+        "post_delivery_power_dbm": sol.slots.iter().map(|s| s.min_power.as_ref().and_then(|m| if m.feasible { Some(crate::problem::w_to_dbm(m.power_w)) } else { None })).collect::<Vec<_>>(),
+        "solve_seconds": sol.solve_seconds,
+    })
+}

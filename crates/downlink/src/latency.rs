@@ -1,1 +1,242 @@
-//! todo
+//! Multi-slot FEEL latency (problem 20 / 22, Algorithm 2 over the slots).
+//!
+//! Slots are coupled only through the delivery constraint sum_t psi(t) C0(t) dt >= B0 (19c)
+//! and the objective max_t psi(t) t (20a). For a delivery slot n the best one can do in slots
+//! 1..n is the per-slot optimum C0*(t) (the slots' other constraints are independent), so the
+//! latency is the first n whose prefix sum of per-slot optima reaches B0 (docs/model/downlink.md
+//! gives the argument). Slots are solved in parallel, each warm-started from its neighbour,
+//! chunk by chunk until the model is delivered; the remaining slots are unicast-only and are
+//! solved at minimum power ([`crate::minpower`]).
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use crate::error::DownlinkError;
+use crate::minpower::{solve_min_power, MinPowerSolution};
+use crate::problem::SlotProblem;
+use crate::settings::SolverSettings;
+use crate::slot::{solve_slot_with_starts, SlotSolution};
+
+/// Options of the latency planner.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LatencyOptions {
+    /// Solve the post-delivery slots at minimum power (else they are left unsolved).
+    pub post_delivery_min_power: bool,
+    /// Cold starts of warm-started slots (the neighbour's precoders are tried first).
+    pub warm_cold_starts: usize,
+    /// Worker threads (0 = rayon's pool size).
+    pub threads: usize,
+}
+
+impl Default for LatencyOptions {
+    fn default() -> Self {
+        LatencyOptions {
+            post_delivery_min_power: true,
+            warm_cold_starts: 1,
+            threads: 0,
+        }
+    }
+}
+
+/// Outcome of one slot of the latency problem.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SlotOutcome {
+    /// 0-based slot index.
+    pub index: usize,
+    /// C0(t) psi(t) used by the plan (bit/s); 0 for infeasible and post-delivery slots.
+    pub multicast_bps: f64,
+    /// Slot feasible (its unicast demands met): by the multicast solve before delivery, by
+    /// the minimum-power solve after it.
+    pub feasible: bool,
+    /// The per-slot multicast solve (slots up to and including delivery).
+    pub solution: Option<SlotSolution>,
+    /// The unicast-only minimum-power solve (slots after delivery).
+    pub min_power: Option<MinPowerSolution>,
+}
+
+/// Result of [`solve_latency`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct LatencySolution {
+    /// 1-based index of the slot in which the model is complete; None if never within T.
+    pub latency_slots: Option<usize>,
+    /// latency_slots * dt.
+    pub latency_s: Option<f64>,
+    /// Bits delivered (min(B0, sum of C0 dt)).
+    pub delivered_bits: f64,
+    /// One entry per input slot.
+    pub slots: Vec<SlotOutcome>,
+    /// Wall-clock time.
+    pub solve_seconds: f64,
+}
+
+/// Minimise the FEEL downlink latency over `slots` (see the module docs).
+pub fn solve_latency(
+    slots: &[SlotProblem],
+    model_bits: f64,
+    dt: f64,
+    settings: &SolverSettings,
+) -> Result<LatencySolution, DownlinkError> {
+    solve_latency_with(slots, model_bits, dt, settings, &LatencyOptions::default())
+}
+
+/// [`solve_latency`] with explicit [`LatencyOptions`].
+pub fn solve_latency_with(
+    slots: &[SlotProblem],
+    model_bits: f64,
+    dt: f64,
+    settings: &SolverSettings,
+    opts: &LatencyOptions,
+) -> Result<LatencySolution, DownlinkError> {
+    let t0 = Instant::now();
+    if !(dt.is_finite() && dt > 0.0) {
+        return Err(DownlinkError::invalid(
+            "dt",
+            format!("{dt} must be > 0 seconds"),
+        ));
+    }
+    if !(model_bits.is_finite() && model_bits >= 0.0) {
+        return Err(DownlinkError::invalid(
+            "model_bits",
+            format!("{model_bits} must be >= 0"),
+        ));
+    }
+    for (i, s) in slots.iter().enumerate() {
+        s.validate().map_err(|e| prefix_err(e, i))?;
+    }
+    let threads = if opts.threads == 0 {
+        rayon::current_num_threads()
+    } else {
+        opts.threads
+    }
+    .max(1);
+    // Inside a slot the starts run sequentially: the parallelism is over slots.
+    let per_slot = SolverSettings {
+        threads: 1,
+        ..settings.clone()
+    };
+    let warm_settings = SolverSettings {
+        starts: opts.warm_cold_starts.max(1),
+        ..per_slot.clone()
+    };
+    let t_total = slots.len();
+    let mut solved: Vec<SlotSolution> = Vec::with_capacity(t_total);
+    let mut delivered = 0.0;
+    let mut latency = None;
+    let chunk = 2 * threads;
+    let mut start = 0;
+    while start < t_total && latency.is_none() {
+        let end = (start + chunk).min(t_total);
+        // split the chunk into `threads` contiguous runs; warm start along each run
+        let idx: Vec<usize> = (start..end).collect();
+        let run_len = idx.len().div_ceil(threads);
+        let prev = solved.last().and_then(|s| s.precoders.clone());
+        let runs: Vec<Result<Vec<SlotSolution>, DownlinkError>> = idx
+            .chunks(run_len)
+            .collect::<Vec<_>>()
+            .into_par_iter()
+            .enumerate()
+            .map(|(r, run)| {
+                let mut out = Vec::with_capacity(run.len());
+                let mut warm = if r == 0 { prev.clone() } else { None };
+                for &t in run {
+                    let sol = match &warm {
+                        Some(p) => solve_slot_with_starts(
+                            &slots[t],
+                            &warm_settings,
+                            std::slice::from_ref(p),
+                        ),
+                        None => solve_slot_with_starts(&slots[t], &per_slot, &[]),
+                    }
+                    .map_err(|e| prefix_err(e, t))?;
+                    if sol.feasible {
+                        warm = sol.precoders.clone();
+                    }
+                    out.push(sol);
+                }
+                Ok(out)
+            })
+            .collect();
+        for r in runs {
+            for sol in r? {
+                if latency.is_some() {
+                    break; // speculative solves past the delivery slot are discarded
+                }
+                let t = solved.len();
+                let bits = if sol.feasible {
+                    sol.multicast_bps * dt
+                } else {
+                    0.0
+                };
+                delivered += bits;
+                solved.push(sol);
+                if delivered >= model_bits {
+                    latency = Some(t + 1);
+                }
+            }
+        }
+        start = end;
+    }
+    let n_solved = solved.len();
+    let mut outcomes: Vec<SlotOutcome> = solved
+        .into_iter()
+        .enumerate()
+        .map(|(i, s)| SlotOutcome {
+            index: i,
+            multicast_bps: if s.feasible { s.multicast_bps } else { 0.0 },
+            feasible: s.feasible,
+            solution: Some(s),
+            min_power: None,
+        })
+        .collect();
+    // unicast-only slots after delivery
+    let rest: Vec<usize> = (n_solved..t_total).collect();
+    let mp: Vec<Result<Option<MinPowerSolution>, DownlinkError>> = rest
+        .par_iter()
+        .map(|&t| {
+            if opts.post_delivery_min_power {
+                solve_min_power(&slots[t])
+                    .map(Some)
+                    .map_err(|e| prefix_err(e, t))
+            } else {
+                Ok(None)
+            }
+        })
+        .collect();
+    for (t, m) in rest.into_iter().zip(mp) {
+        let m = m?;
+        outcomes.push(SlotOutcome {
+            index: t,
+            multicast_bps: 0.0,
+            feasible: m.as_ref().is_some_and(|x| x.feasible),
+            solution: None,
+            min_power: m,
+        });
+    }
+    Ok(LatencySolution {
+        latency_slots: latency,
+        latency_s: latency.map(|n| n as f64 * dt),
+        delivered_bits: delivered.min(model_bits),
+        slots: outcomes,
+        solve_seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+fn prefix_err(e: DownlinkError, t: usize) -> DownlinkError {
+    match e {
+        DownlinkError::InvalidField { field, reason } => DownlinkError::InvalidField {
+            field: format!("slots[{t}].{field}"),
+            reason,
+        },
+        DownlinkError::Dimension {
+            field,
+            expected,
+            got,
+        } => DownlinkError::Dimension {
+            field: format!("slots[{t}].{field}"),
+            expected,
+            got,
+        },
+        other => other,
+    }
+}

@@ -34,7 +34,7 @@ mod slot;
 pub mod starts;
 
 pub use error::DownlinkError;
-// latency
+pub use latency::{solve_latency, LatencySolution};
 pub use problem::{Scheme, SlotProblem};
 pub use rates::Precoders;
 pub use sca::IterationLog;

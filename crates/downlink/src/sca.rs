@@ -544,6 +544,18 @@ pub(crate) fn run(
         let s = solver.as_mut().expect("solver set above");
         s.solve();
         let status = s.solution.status;
+        if std::env::var_os("RSMA_DEBUG").is_some() {
+            eprintln!(
+                "it {} phase {:?} status {:?} ipm {} t {:.3}ms n {} m {}",
+                it,
+                phase,
+                status,
+                s.solution.iterations,
+                s.solution.solve_time * 1e3,
+                data.q.len(),
+                data.b.len()
+            );
+        }
         iterations = it + 1;
         if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
             if it == 0 || phase == Phase::Feasibility {
