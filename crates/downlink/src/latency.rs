@@ -51,7 +51,9 @@ pub struct SlotOutcome {
     pub feasible: bool,
     /// The per-slot multicast solve (slots up to and including delivery).
     pub solution: Option<SlotSolution>,
-    /// The unicast-only minimum-power solve (slots after delivery).
+    /// The unicast-only minimum-power solve (slots after delivery). For RS, when private
+    /// streams alone cannot meet the demands, `solution` holds the RS solve that decides
+    /// feasibility (its C0 is not used).
     pub min_power: Option<MinPowerSolution>,
 }
 
@@ -191,25 +193,31 @@ pub fn solve_latency_with(
         .collect();
     // unicast-only slots after delivery
     let rest: Vec<usize> = (n_solved..t_total).collect();
-    let mp: Vec<Result<Option<MinPowerSolution>, DownlinkError>> = rest
+    type Post = (Option<MinPowerSolution>, Option<SlotSolution>);
+    let mp: Vec<Result<Post, DownlinkError>> = rest
         .par_iter()
         .map(|&t| {
-            if opts.post_delivery_min_power {
-                solve_min_power(&slots[t])
-                    .map(Some)
-                    .map_err(|e| prefix_err(e, t))
-            } else {
-                Ok(None)
+            if !opts.post_delivery_min_power {
+                return Ok((None, None));
             }
+            let mp = solve_min_power(&slots[t]).map_err(|e| prefix_err(e, t))?;
+            // RS can still meet demands that private streams alone cannot, by carrying
+            // unicast in the common stream: check with the RS solve (C0 unused).
+            let rs = if !mp.feasible && slots[t].scheme == crate::problem::Scheme::Rsma {
+                Some(solve_slot_with_starts(&slots[t], &per_slot, &[]).map_err(|e| prefix_err(e, t))?)
+            } else {
+                None
+            };
+            Ok((Some(mp), rs))
         })
         .collect();
     for (t, m) in rest.into_iter().zip(mp) {
-        let m = m?;
+        let (m, rs) = m?;
         outcomes.push(SlotOutcome {
             index: t,
             multicast_bps: 0.0,
-            feasible: m.as_ref().is_some_and(|x| x.feasible),
-            solution: None,
+            feasible: m.as_ref().is_some_and(|x| x.feasible) || rs.as_ref().is_some_and(|s| s.feasible),
+            solution: rs,
             min_power: m,
         });
     }
@@ -239,4 +247,74 @@ fn prefix_err(e: DownlinkError, t: usize) -> DownlinkError {
         },
         other => other,
     }
+}
+
+/// Direct solve of the joint problem (22) by brute force over the delivery slot n, for
+/// cross-checking the decomposition on small T: for n = 1, 2, ... maximise the bits delivered
+/// in slots 1..n by ONE stacked SCA over all those slots (from every combination of the
+/// deterministic starts of the slots), and return the first n that delivers `model_bits`,
+/// with the best delivered bits per n. Exponential in T: for tests only.
+pub fn solve_joint_bruteforce(
+    slots: &[SlotProblem],
+    model_bits: f64,
+    dt: f64,
+    settings: &SolverSettings,
+) -> Result<(Option<usize>, Vec<f64>), DownlinkError> {
+    use crate::sca::{feasible_point, run_joint, Structure};
+    let nps: Vec<_> = slots.iter().map(|s| s.normalize()).collect::<Result<_, _>>()?;
+    // per slot: the feasible start points (one per recipe; None when phase 1 fails)
+    let mut starts: Vec<Vec<Option<Vec<Vec<num_complex::Complex64>>>>> = Vec::new();
+    for np in &nps {
+        let st = Structure::new(np);
+        let mut v = Vec::new();
+        for r in crate::starts::recipes(np.scheme, settings.starts) {
+            v.push(feasible_point(&st, np, crate::starts::build(np, &r), settings)?);
+        }
+        starts.push(v);
+    }
+    let mut best_bits = Vec::new();
+    for n in 1..=slots.len() {
+        let usable: Vec<usize> = (0..n).filter(|&t| starts[t].iter().any(Option::is_some)).collect();
+        let blocks: Vec<_> = usable
+            .iter()
+            .map(|&t| (Structure::new(&nps[t]), nps[t].clone()))
+            .collect();
+        let weights: Vec<f64> = usable.iter().map(|&t| slots[t].bandwidth_hz * dt).collect();
+        let choices: Vec<Vec<usize>> = usable
+            .iter()
+            .map(|&t| (0..starts[t].len()).filter(|&r| starts[t][r].is_some()).collect())
+            .collect();
+        let mut best: f64 = 0.0;
+        let mut combo = vec![0usize; usable.len()];
+        while !usable.is_empty() {
+            let pts: Vec<_> = usable
+                .iter()
+                .zip(&combo)
+                .zip(&choices)
+                .map(|((&t, &c), ch)| starts[t][ch[c]].clone().expect("filtered"))
+                .collect();
+            if let Some((_, c0s)) = run_joint(&blocks, pts, &weights, settings)? {
+                let bits: f64 = c0s.iter().zip(&weights).map(|(c, w)| c * w).sum();
+                best = best.max(bits);
+            }
+            // next combination
+            let mut i = 0;
+            while i < combo.len() {
+                combo[i] += 1;
+                if combo[i] < choices[i].len() {
+                    break;
+                }
+                combo[i] = 0;
+                i += 1;
+            }
+            if i == combo.len() {
+                break;
+            }
+        }
+        best_bits.push(best);
+        if best >= model_bits {
+            return Ok((Some(n), best_bits));
+        }
+    }
+    Ok((None, best_bits))
 }

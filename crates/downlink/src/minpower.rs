@@ -24,7 +24,8 @@ pub struct MinPowerSolution {
     /// The demands are met within the power budget P_t.
     pub feasible: bool,
     /// Minimum total power (W) meeting the demands (may exceed the budget; then infeasible).
-    /// Infinite when no power meets them (interference-limited).
+    /// Infinite when no power up to 100 x the budget meets them (e.g. interference-limited
+    /// demands on parallel channels).
     pub power_w: f64,
     /// Private precoders (physical), None when no power meets the demands.
     pub precoders: Option<Precoders>,
@@ -110,6 +111,12 @@ pub fn solve_min_power(problem: &SlotProblem) -> Result<MinPowerSolution, Downli
         }
     }
     cones.push(SupportedConeT::SecondOrderConeT(1 + 2 * m * k));
+    // keep the problem bounded: at most 100 x the budget (interference-limited demands make
+    // the unbounded problem infeasible at any power, which an IPM certifies poorly)
+    let rb = b.len();
+    b.push(10.0 / kappa);
+    push(&mut ii, &mut jj, &mut vv, rb, 0, 1.0);
+    cones.push(SupportedConeT::NonnegativeConeT(1));
     // SINR cones
     for &u in &active {
         let g = &np.g[u];

@@ -40,6 +40,29 @@ pub fn evaluate(
     samples: usize,
     seed: u64,
 ) -> Result<MonteCarloReport, DownlinkError> {
+    evaluate_against(problem, precoders, &problem.csit_error, samples, seed)
+}
+
+/// As [`evaluate`], but the true channels are drawn with `actual_eps` while the design rates
+/// use `problem.csit_error` (e.g. a design that assumed perfect CSIT, eps = 0, tested against
+/// a real error).
+pub fn evaluate_against(
+    problem: &SlotProblem,
+    precoders: &Precoders,
+    actual_eps: &[f64],
+    samples: usize,
+    seed: u64,
+) -> Result<MonteCarloReport, DownlinkError> {
+    if actual_eps.len() != problem.users() {
+        return Err(DownlinkError::Dimension {
+            field: "actual_eps".into(),
+            expected: problem.users(),
+            got: actual_eps.len(),
+        });
+    }
+    if let Some(i) = actual_eps.iter().position(|e| !(0.0..1.0).contains(e)) {
+        return Err(DownlinkError::invalid(format!("actual_eps[{i}]"), "must be in [0, 1)"));
+    }
     if samples == 0 {
         return Err(DownlinkError::invalid("samples", "must be >= 1"));
     }
@@ -49,7 +72,7 @@ pub fn evaluate(
     let b = problem.bandwidth_hz;
     let sigma2 = problem.noise_power_w();
     let s: Vec<f64> = (0..k)
-        .map(|u| csit::error_variance(problem.csit_error[u], &problem.channels[u], m))
+        .map(|u| csit::error_variance(actual_eps[u], &problem.channels[u], m))
         .collect();
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut erg_c = vec![0.0; k];

@@ -493,6 +493,17 @@ pub(crate) fn run(
     penalty: &[f64],
     settings: &SolverSettings,
 ) -> Result<ScaRun, DownlinkError> {
+    run_inner(st, np, start, penalty, settings, false)
+}
+
+fn run_inner(
+    st: &Structure,
+    np: &NormalizedProblem,
+    start: Vec<Vec<C>>,
+    penalty: &[f64],
+    settings: &SolverSettings,
+    stop_at_feasible: bool,
+) -> Result<ScaRun, DownlinkError> {
     let margin = settings.demand_margin;
     let mut q = start;
     // Power budget: scale a start that exceeds it (starts are built to use it exactly).
@@ -544,7 +555,6 @@ pub(crate) fn run(
         let s = solver.as_mut().expect("solver set above");
         s.solve();
         let status = s.solution.status;
-        if std::env::var_os("RSMA_DEBUG").is_some() {
             eprintln!(
                 "it {} phase {:?} status {:?} ipm {} t {:.3}ms n {} m {}",
                 it,
@@ -597,6 +607,9 @@ pub(crate) fn run(
                     phase = Phase::Objective;
                     value = penalised(st, &q, c0n, penalty);
                     log.push(IterationLog { phase: 2, value });
+                    if stop_at_feasible {
+                        break;
+                    }
                 } else {
                     value = slack;
                     if (slack - prev).abs() <= settings.tolerance * slack.abs().max(1.0) {
@@ -634,4 +647,121 @@ pub(crate) fn run(
         log,
         failure,
     })
+}
+
+/// Phase 1 only: move `start` to a point meeting the demands (None if phase 1 stalls).
+pub(crate) fn feasible_point(
+    st: &Structure,
+    np: &NormalizedProblem,
+    start: Vec<Vec<C>>,
+    settings: &SolverSettings,
+) -> Result<Option<Vec<Vec<C>>>, DownlinkError> {
+    let (_, feas) = point_objective(st, np, &start, settings.demand_margin);
+    if feas {
+        return Ok(Some(start));
+    }
+    let zero = vec![0.0; st.k];
+    let r = run_inner(st, np, start, &zero, settings, true)?;
+    Ok(r.feasible.then_some(r.q))
+}
+
+/// The joint SCA over several slots: maximise sum_t w_t C0(t) with all slots' subproblems
+/// stacked into one conic problem per iteration (used to cross-check the latency
+/// decomposition). `starts` must meet the demands. Returns per-slot points and C0 (bit/s/Hz).
+pub(crate) fn run_joint(
+    blocks: &[(Structure, NormalizedProblem)],
+    starts: Vec<Vec<Vec<C>>>,
+    weights: &[f64],
+    settings: &SolverSettings,
+) -> Result<Option<(Vec<Vec<Vec<C>>>, Vec<f64>)>, DownlinkError> {
+    let margin = settings.demand_margin;
+    let zero: Vec<Vec<f64>> = blocks.iter().map(|(st, _)| vec![0.0; st.k]).collect();
+    let mut pts = starts;
+    let eval = |pts: &[Vec<Vec<C>>]| -> (Vec<f64>, bool) {
+        let mut ok = true;
+        let v = blocks
+            .iter()
+            .zip(pts)
+            .map(|((st, np), q)| {
+                let (c0, f) = point_objective(st, np, q, margin);
+                ok &= f;
+                c0
+            })
+            .collect();
+        (v, ok)
+    };
+    let total = |c: &[f64]| c.iter().zip(weights).map(|(a, w)| a * w).sum::<f64>();
+    let (mut c0s, ok) = eval(&pts);
+    if !ok {
+        return Ok(None);
+    }
+    let mut value = total(&c0s);
+    for _ in 0..settings.max_sca_iterations {
+        let datas: Vec<ConicData> = blocks
+            .iter()
+            .zip(&pts)
+            .zip(&zero)
+            .map(|(((st, np), q), z)| build(st, np, q, Phase::Objective, z, margin))
+            .collect();
+        let n: usize = datas.iter().map(|d| d.q.len()).sum();
+        let mrows: usize = datas.iter().map(|d| d.b.len()).sum();
+        let (mut ii, mut jj, mut vv, mut b, mut qv, mut cones) =
+            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut roff, mut coff) = (0, 0);
+        for (d, w) in datas.iter().zip(weights) {
+            for col in 0..d.a.n {
+                for p in d.a.colptr[col]..d.a.colptr[col + 1] {
+                    ii.push(roff + d.a.rowval[p]);
+                    jj.push(coff + col);
+                    vv.push(d.a.nzval[p]);
+                }
+            }
+            b.extend_from_slice(&d.b);
+            qv.extend(d.q.iter().map(|x| x * w));
+            cones.extend(d.cones.iter().cloned());
+            roff += d.b.len();
+            coff += d.q.len();
+        }
+        let a = CscMatrix::new_from_triplets(mrows, n, ii, jj, vv);
+        let p = CscMatrix::<f64>::zeros((n, n));
+        let mut s = DefaultSolver::new(&p, &qv, &a, &b, &cones, conic_settings(settings))
+            .map_err(|e| DownlinkError::Solver(e.to_string()))?;
+        s.solve();
+        if !matches!(s.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+            break;
+        }
+        let mut off = 0;
+        let mut new_pts = Vec::with_capacity(blocks.len());
+        for ((st, _), d) in blocks.iter().zip(&datas) {
+            let x = &s.solution.x[off..off + d.q.len()];
+            let mut qn: Vec<Vec<C>> = (0..st.n_streams)
+                .map(|sidx| {
+                    let base = st.stream_base(sidx) + 1;
+                    (0..st.m)
+                        .map(|a| C::new(x[base + 2 * a], x[base + 2 * a + 1]) * d.amp[sidx])
+                        .collect()
+                })
+                .collect();
+            let tot: f64 = qn.iter().map(|v| norm2(v)).sum();
+            if tot > 1.0 {
+                let f = tot.sqrt();
+                qn.iter_mut().for_each(|v| v.iter_mut().for_each(|c| *c /= f));
+            }
+            new_pts.push(qn);
+            off += d.q.len();
+        }
+        let (c0n, okn) = eval(&new_pts);
+        let vn = total(&c0n);
+        if !okn || vn < value - 1e-9 * value.abs().max(1.0) {
+            break;
+        }
+        let done = (vn - value).abs() <= settings.tolerance * vn.abs().max(1.0);
+        pts = new_pts;
+        c0s = c0n;
+        value = vn;
+        if done {
+            break;
+        }
+    }
+    Ok(Some((pts, c0s)))
 }
