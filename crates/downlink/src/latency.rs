@@ -204,7 +204,10 @@ pub fn solve_latency_with(
             // RS can still meet demands that private streams alone cannot, by carrying
             // unicast in the common stream: check with the RS solve (C0 unused).
             let rs = if !mp.feasible && slots[t].scheme == crate::problem::Scheme::Rsma {
-                Some(solve_slot_with_starts(&slots[t], &per_slot, &[]).map_err(|e| prefix_err(e, t))?)
+                Some(
+                    solve_slot_with_starts(&slots[t], &per_slot, &[])
+                        .map_err(|e| prefix_err(e, t))?,
+                )
             } else {
                 None
             };
@@ -216,7 +219,8 @@ pub fn solve_latency_with(
         outcomes.push(SlotOutcome {
             index: t,
             multicast_bps: 0.0,
-            feasible: m.as_ref().is_some_and(|x| x.feasible) || rs.as_ref().is_some_and(|s| s.feasible),
+            feasible: m.as_ref().is_some_and(|x| x.feasible)
+                || rs.as_ref().is_some_and(|s| s.feasible),
             solution: rs,
             min_power: m,
         });
@@ -261,20 +265,30 @@ pub fn solve_joint_bruteforce(
     settings: &SolverSettings,
 ) -> Result<(Option<usize>, Vec<f64>), DownlinkError> {
     use crate::sca::{feasible_point, run_joint, Structure};
-    let nps: Vec<_> = slots.iter().map(|s| s.normalize()).collect::<Result<_, _>>()?;
+    let nps: Vec<_> = slots
+        .iter()
+        .map(|s| s.normalize())
+        .collect::<Result<_, _>>()?;
     // per slot: the feasible start points (one per recipe; None when phase 1 fails)
     let mut starts: Vec<Vec<Option<Vec<Vec<num_complex::Complex64>>>>> = Vec::new();
     for np in &nps {
         let st = Structure::new(np);
         let mut v = Vec::new();
         for r in crate::starts::recipes(np.scheme, settings.starts) {
-            v.push(feasible_point(&st, np, crate::starts::build(np, &r), settings)?);
+            v.push(feasible_point(
+                &st,
+                np,
+                crate::starts::build(np, &r),
+                settings,
+            )?);
         }
         starts.push(v);
     }
     let mut best_bits = Vec::new();
     for n in 1..=slots.len() {
-        let usable: Vec<usize> = (0..n).filter(|&t| starts[t].iter().any(Option::is_some)).collect();
+        let usable: Vec<usize> = (0..n)
+            .filter(|&t| starts[t].iter().any(Option::is_some))
+            .collect();
         let blocks: Vec<_> = usable
             .iter()
             .map(|&t| (Structure::new(&nps[t]), nps[t].clone()))
@@ -282,7 +296,11 @@ pub fn solve_joint_bruteforce(
         let weights: Vec<f64> = usable.iter().map(|&t| slots[t].bandwidth_hz * dt).collect();
         let choices: Vec<Vec<usize>> = usable
             .iter()
-            .map(|&t| (0..starts[t].len()).filter(|&r| starts[t][r].is_some()).collect())
+            .map(|&t| {
+                (0..starts[t].len())
+                    .filter(|&r| starts[t][r].is_some())
+                    .collect()
+            })
             .collect();
         let mut best: f64 = 0.0;
         let mut combo = vec![0usize; usable.len()];

@@ -61,7 +61,10 @@ pub fn evaluate_against(
         });
     }
     if let Some(i) = actual_eps.iter().position(|e| !(0.0..1.0).contains(e)) {
-        return Err(DownlinkError::invalid(format!("actual_eps[{i}]"), "must be in [0, 1)"));
+        return Err(DownlinkError::invalid(
+            format!("actual_eps[{i}]"),
+            "must be in [0, 1)",
+        ));
     }
     if samples == 0 {
         return Err(DownlinkError::invalid("samples", "must be >= 1"));

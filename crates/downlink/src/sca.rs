@@ -555,17 +555,6 @@ fn run_inner(
         let s = solver.as_mut().expect("solver set above");
         s.solve();
         let status = s.solution.status;
-            eprintln!(
-                "it {} phase {:?} status {:?} ipm {} t {:.3}ms n {} m {}",
-                it,
-                phase,
-                status,
-                s.solution.iterations,
-                s.solution.solve_time * 1e3,
-                data.q.len(),
-                data.b.len()
-            );
-        }
         iterations = it + 1;
         if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
             if it == 0 || phase == Phase::Feasibility {
@@ -705,8 +694,14 @@ pub(crate) fn run_joint(
             .collect();
         let n: usize = datas.iter().map(|d| d.q.len()).sum();
         let mrows: usize = datas.iter().map(|d| d.b.len()).sum();
-        let (mut ii, mut jj, mut vv, mut b, mut qv, mut cones) =
-            (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+        let (mut ii, mut jj, mut vv, mut b, mut qv, mut cones) = (
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+            Vec::new(),
+        );
         let (mut roff, mut coff) = (0, 0);
         for (d, w) in datas.iter().zip(weights) {
             for col in 0..d.a.n {
@@ -727,7 +722,10 @@ pub(crate) fn run_joint(
         let mut s = DefaultSolver::new(&p, &qv, &a, &b, &cones, conic_settings(settings))
             .map_err(|e| DownlinkError::Solver(e.to_string()))?;
         s.solve();
-        if !matches!(s.solution.status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+        if !matches!(
+            s.solution.status,
+            SolverStatus::Solved | SolverStatus::AlmostSolved
+        ) {
             break;
         }
         let mut off = 0;
@@ -745,7 +743,8 @@ pub(crate) fn run_joint(
             let tot: f64 = qn.iter().map(|v| norm2(v)).sum();
             if tot > 1.0 {
                 let f = tot.sqrt();
-                qn.iter_mut().for_each(|v| v.iter_mut().for_each(|c| *c /= f));
+                qn.iter_mut()
+                    .for_each(|v| v.iter_mut().for_each(|c| *c /= f));
             }
             new_pts.push(qn);
             off += d.q.len();
