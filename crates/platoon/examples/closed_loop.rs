@@ -10,10 +10,25 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let weather = a.get(4).map_or("dry", |s| s.as_str()).parse()?;
     let horizon: usize = a.get(5).map_or(Ok(10), |s| s.parse())?;
     let scenario = Scenario::by_name(name, k)?.with_weather(weather);
-    let settings = Settings::builder()
+    let mut settings = Settings::builder()
         .backend(backend)
         .horizon(horizon)
         .build()?;
+    if let Ok(v) = std::env::var("OPEN_TOL") {
+        settings.open.tol = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("OPEN_CTOL") {
+        settings.open.constraint_tol = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("IPOPT_TOL") {
+        settings.ipopt.tol = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("IPOPT_MU") {
+        settings.ipopt.mu_init = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("PRUNE") {
+        settings.prune = v == "1";
+    }
     let r = simulate(&scenario, &settings, None)?;
     let e = &r.evaluation;
     println!(
@@ -21,8 +36,20 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         r.backend, e.solve_ms.median, e.solve_ms.p95, e.solve_ms.max, r.failed_steps, e.closed_loop_cost,
         e.min_vehicle_distance_m, e.min_vehicle_distance_at, e.min_obstacle_distance_m, e.task, e.bounds.max()
     );
-    let iters: Vec<usize> = r.steps.iter().map(|s| s.iterations).collect();
-    println!("iterations: {:?}", iters);
+    println!(
+        "cpu ms median {:.2} p95 {:.2} max {:.2}",
+        e.solve_cpu_ms.median, e.solve_cpu_ms.p95, e.solve_cpu_ms.max
+    );
+    let iters: Vec<(usize, String)> = r
+        .steps
+        .iter()
+        .map(|s| (s.iterations, format!("{:.1}", s.solve_cpu_ms)))
+        .collect();
+    println!("iterations/cpu ms: {:?}", iters);
+    println!(
+        "objective steps 0,30,60,90: {:?}",
+        [0usize, 30, 60, 90].map(|j| r.steps.get(j).map(|s| s.objective))
+    );
     println!(
         "terms: {:?}",
         r.steps

@@ -44,10 +44,15 @@ pub enum Fallback {
 #[derive(Debug, Clone, Serialize)]
 pub struct StepRecord {
     pub step: usize,
+    /// Wall-clock time of the step's solve (ms).
     pub solve_ms: f64,
+    /// Process CPU time of the step's solve (ms): robust on a shared machine.
+    pub solve_cpu_ms: f64,
     /// `converged`, `acceptable` or the failure message.
     pub status: String,
     pub fallback: Option<Fallback>,
+    /// Final NLP objective of the step (NaN if the backend failed outright).
+    pub objective: f64,
     pub iterations: usize,
     /// NLP objective after each solver iteration (Fig 11); pruning re-solves are appended.
     pub objective_per_iteration: Vec<f64>,
@@ -68,6 +73,30 @@ pub struct SimulationResult {
 impl SimulationResult {
     pub fn solve_ms(&self) -> Vec<f64> {
         self.steps.iter().map(|s| s.solve_ms).collect()
+    }
+}
+
+/// Process CPU time in seconds (`clock_gettime(CLOCK_PROCESS_CPUTIME_ID)`; all threads).
+pub fn cpu_time_s() -> f64 {
+    #[repr(C)]
+    struct Timespec {
+        tv_sec: i64,
+        tv_nsec: i64,
+    }
+    extern "C" {
+        fn clock_gettime(clk: i32, tp: *mut Timespec) -> i32;
+    }
+    const CLOCK_PROCESS_CPUTIME_ID: i32 = 2;
+    let mut t = Timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: plain libc call writing into a local struct of the C layout.
+    let rc = unsafe { clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &mut t) };
+    if rc == 0 {
+        t.tv_sec as f64 + t.tv_nsec as f64 * 1e-9
+    } else {
+        f64::NAN
     }
 }
 
@@ -197,7 +226,9 @@ pub fn simulate_with(
             regions: &regions,
         };
         let t0 = Instant::now();
+        let c0 = cpu_time_s();
         let res = solve_step(solver, &data, &warm);
+        let solve_cpu_ms = (cpu_time_s() - c0) * 1e3;
         let solve_ms = t0.elapsed().as_secs_f64() * 1e3;
         let (applied, fallback) = if res.status.is_ok() {
             plan = Some(res.plans.clone());
@@ -235,12 +266,14 @@ pub fn simulate_with(
         records.push(StepRecord {
             step: j,
             solve_ms,
+            solve_cpu_ms,
             status: match &res.status {
                 SolveStatus::Converged => "converged".into(),
                 SolveStatus::Acceptable => "acceptable".into(),
                 SolveStatus::Failed(m) => m.clone(),
             },
             fallback,
+            objective: res.objective,
             iterations: res.iterations,
             objective_per_iteration: res.objective_per_iteration,
             num_separation_terms: res.num_terms,

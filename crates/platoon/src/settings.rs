@@ -9,9 +9,10 @@ use serde::{Deserialize, Serialize};
 #[serde(rename_all = "lowercase")]
 pub enum Backend {
     /// IPOPT 3.x (interior point, MUMPS) through its C interface, exact Hessian.
-    #[default]
     Ipopt,
-    /// optimization_engine (PANOC inside an augmented Lagrangian).
+    /// optimization_engine (PANOC inside an augmented Lagrangian), single shooting; the
+    /// default (fastest at equal closed-loop cost, docs/design/platoon.md).
+    #[default]
     Open,
 }
 
@@ -67,6 +68,12 @@ pub struct OpenOptions {
     pub max_inner_iterations: usize,
     pub lbfgs_memory: usize,
     pub initial_penalty: f64,
+    /// Wall-clock limit per solve (s).
+    pub max_duration_s: f64,
+    /// The solver works on `steer_scale * delta` instead of delta: PANOC is first order, and
+    /// the cost is far more curved in steering than in acceleration (Q_y = 100 acting through
+    /// the lateral motion); 10 was measured best (docs/design/platoon.md).
+    pub steer_scale: f64,
 }
 
 impl Default for OpenOptions {
@@ -78,6 +85,8 @@ impl Default for OpenOptions {
             max_inner_iterations: 500,
             lbfgs_memory: 10,
             initial_penalty: 100.0,
+            max_duration_s: 0.04,
+            steer_scale: 10.0,
         }
     }
 }
@@ -115,7 +124,7 @@ impl Default for Settings {
             q_du: [1.0, 1.0],
             d_min: 0.3,
             yaw_model: YawModel::Standard,
-            backend: Backend::Ipopt,
+            backend: Backend::Open,
             prune: true,
             prune_margin: 4.0,
             ipopt: IpoptOptions::default(),

@@ -146,6 +146,7 @@ pub struct Evaluation {
     pub bounds: BoundViolations,
     pub task: TaskReport,
     pub solve_ms: Percentiles,
+    pub solve_cpu_ms: Percentiles,
     pub failed_steps: usize,
 }
 
@@ -356,6 +357,7 @@ pub fn evaluate(
         bounds: bound_violations(s, t),
         task: task_report(s, t),
         solve_ms: percentiles(&solve),
+        solve_cpu_ms: percentiles(&records.iter().map(|r| r.solve_cpu_ms).collect::<Vec<_>>()),
         failed_steps: records.iter().filter(|r| r.fallback.is_some()).count(),
     }
 }

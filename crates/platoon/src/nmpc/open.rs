@@ -1,7 +1,9 @@
-//! optimization_engine (OpEn) backend on the same NLP: PANOC (L-BFGS, first order) inside
-//! an augmented Lagrangian. Variable bounds are the set U (a box), every constraint row is
-//! `F1(x) in C` with C the box `[g_l, g_u]` (equalities as zero-width intervals), so the
-//! dynamics get multipliers rather than a pure penalty.
+//! optimization_engine (OpEn) backend: PANOC (L-BFGS) inside an augmented Lagrangian, on the
+//! *single-shooting* reduction of [`Nlp`]: the decision vector is the inputs plus the
+//! hyperplane variables; states are rolled out (dynamics exact) and gradients come from one
+//! reverse sweep through the analytic Jacobians ([`Nlp::reduce_gradient`]). Input bounds are
+//! the box U (exact projection); every other row of the NLP, plus the speed bounds, is
+//! `F1(w) in C` with C the box of its bounds.
 
 use super::problem::Nlp;
 use super::{NlpSolver, SolveOutcome, SolveStatus, WarmStart};
@@ -26,6 +28,118 @@ impl OpenSolver {
     }
 }
 
+/// The reduced problem: w = (u, hyperplanes) <-> x = (u, z(u), hyperplanes).
+struct Reduced<'a> {
+    nlp: &'a Nlp,
+    nu: usize,
+    nzs: usize,
+    neq: usize,
+    /// Rows of F1: NLP rows neq.. then one speed row per (k, i).
+    n1: usize,
+    x: RefCell<Vec<f64>>,
+    g: RefCell<Vec<f64>>,
+    jac: RefCell<Vec<f64>>,
+    gx: RefCell<Vec<f64>>,
+    /// Input scaling w = scale * u (a, delta): balances the first-order method.
+    scale: [f64; 2],
+}
+
+impl<'a> Reduced<'a> {
+    fn new(nlp: &'a Nlp, steer_scale: f64) -> Self {
+        let nu = nlp.num_inputs();
+        let nx = nlp.num_variables();
+        let nzs = 4 * nlp.k * nlp.n;
+        let neq = nlp.num_equalities();
+        // NLP rows after the dynamics, speeds v(1..N), absolute inputs u(1..N-1).
+        let n1 = nlp.num_constraints() - neq + nlp.k * nlp.n;
+        Self {
+            nlp,
+            nu,
+            nzs,
+            neq,
+            n1,
+            x: RefCell::new(vec![0.0; nx]),
+            g: RefCell::new(vec![0.0; nlp.num_constraints()]),
+            jac: RefCell::new(vec![0.0; nlp.jac_rows.len()]),
+            gx: RefCell::new(vec![0.0; nx]),
+            scale: [1.0, steer_scale],
+        }
+    }
+
+    fn nw(&self) -> usize {
+        self.nlp.num_variables() - self.nzs
+    }
+
+    /// Expand w into x (with rolled-out states).
+    fn expand(&self, w: &[f64]) {
+        let mut x = self.x.borrow_mut();
+        for i in 0..self.nu {
+            x[i] = w[i] / self.scale[i % 2];
+        }
+        x[self.nu + self.nzs..].copy_from_slice(&w[self.nu..]);
+        self.nlp.rollout_states(&mut x);
+    }
+
+    fn compress(&self, gx: &[f64], gw: &mut [f64]) {
+        for i in 0..self.nu {
+            gw[i] = gx[i] / self.scale[i % 2];
+        }
+        gw[self.nu..].copy_from_slice(&gx[self.nu + self.nzs..]);
+    }
+
+    fn speed_index(&self, r: usize) -> usize {
+        // Speed row r (0-based among speed rows) = vehicle r / n, stage r % n + 1.
+        let (k, i) = (r / self.nlp.n, r % self.nlp.n + 1);
+        self.nlp.z_idx(k, i) + 3
+    }
+
+    fn cost(&self, w: &[f64]) -> f64 {
+        self.expand(w);
+        self.nlp.objective(&self.x.borrow())
+    }
+
+    fn grad(&self, w: &[f64], gw: &mut [f64]) {
+        self.expand(w);
+        let x = self.x.borrow();
+        let mut gx = self.gx.borrow_mut();
+        self.nlp.gradient(&x, &mut gx);
+        self.nlp.reduce_gradient(&x, &mut gx);
+        self.compress(&gx, gw);
+    }
+
+    fn f1(&self, w: &[f64], out: &mut [f64]) {
+        self.expand(w);
+        let x = self.x.borrow();
+        let mut g = self.g.borrow_mut();
+        self.nlp.constraints(&x, &mut g);
+        let m = g.len() - self.neq;
+        out[..m].copy_from_slice(&g[self.neq..]);
+        let ns = self.nlp.k * self.nlp.n;
+        for r in 0..ns {
+            out[m + r] = x[self.speed_index(r)];
+        }
+    }
+
+    fn jf1t(&self, w: &[f64], d: &[f64], gw: &mut [f64]) {
+        self.expand(w);
+        let x = self.x.borrow();
+        let mut jac = self.jac.borrow_mut();
+        self.nlp.jacobian_values(&x, &mut jac);
+        let mut gx = self.gx.borrow_mut();
+        let m = self.nlp.num_constraints();
+        let mut dd = vec![0.0; m];
+        dd[self.neq..].copy_from_slice(&d[..m - self.neq]);
+        self.nlp
+            .jacobian_transpose_product(&jac, &dd, 0..m, &mut gx);
+        let ns = self.nlp.k * self.nlp.n;
+        for r in 0..ns {
+            gx[self.speed_index(r)] += d[m - self.neq + r];
+        }
+        self.nlp.reduce_gradient(&x, &mut gx);
+        self.compress(&gx, gw);
+    }
+}
+
 impl NlpSolver for OpenSolver {
     fn name(&self) -> &'static str {
         "open"
@@ -33,39 +147,54 @@ impl NlpSolver for OpenSolver {
 
     fn solve(&mut self, nlp: &Nlp, warm: &WarmStart) -> SolveOutcome {
         let o = self.options;
-        let nx = nlp.num_variables();
-        let n1 = nlp.num_constraints();
-        // OpEn's box projection wants finite numbers.
+        let red = Reduced::new(nlp, o.steer_scale);
+        let nw = red.nw();
+        let n1 = red.n1;
         let big = 1e12;
-        let fin = |v: &[f64]| v.iter().map(|x| x.clamp(-big, big)).collect::<Vec<_>>();
-        let (xl, xu) = (fin(&nlp.x_l), fin(&nlp.x_u));
-        let (gl, gu) = (fin(&nlp.g_l), fin(&nlp.g_u));
-        let ymax = vec![1e8; n1];
-        let ymin = vec![-1e8; n1];
-        let jac = RefCell::new(vec![0.0; nlp.jac_rows.len()]);
-        let f = |u: &[f64], c: &mut f64| -> FunctionCallResult {
-            *c = nlp.objective(u);
+        let fin = |v: f64| v.clamp(-big, big);
+        // Box on w: the input bounds (rate bounds are rows of F1); hyperplanes are free.
+        let nw_sep = nw - red.nu;
+        let mut wl: Vec<f64> = nlp.x_l[..red.nu]
+            .iter()
+            .enumerate()
+            .map(|(i, v)| fin(*v) * red.scale[i % 2])
+            .collect();
+        let mut wu: Vec<f64> = nlp.x_u[..red.nu]
+            .iter()
+            .enumerate()
+            .map(|(i, v)| fin(*v) * red.scale[i % 2])
+            .collect();
+        wl.extend(std::iter::repeat(-big).take(nw_sep));
+        wu.extend(std::iter::repeat(big).take(nw_sep));
+        debug_assert_eq!(nw_sep, 2 * nlp.terms.len());
+        let mut cl: Vec<f64> = nlp.g_l[red.neq..].iter().map(|v| fin(*v)).collect();
+        let mut cu: Vec<f64> = nlp.g_u[red.neq..].iter().map(|v| fin(*v)).collect();
+        for r in 0..nlp.k * nlp.n {
+            let i = red.speed_index(r);
+            cl.push(fin(nlp.x_l[i]));
+            cu.push(fin(nlp.x_u[i]));
+        }
+        let (ymin, ymax) = (vec![-1e9; n1], vec![1e9; n1]);
+        let f = |w: &[f64], c: &mut f64| -> FunctionCallResult {
+            *c = red.cost(w);
             if c.is_finite() {
                 Ok(())
             } else {
-                Err(SolverError::NotFiniteComputation("objective"))
+                Err(SolverError::NotFiniteComputation("platoon NMPC cost"))
             }
         };
-        let df = |u: &[f64], g: &mut [f64]| -> FunctionCallResult {
-            nlp.gradient(u, g);
+        let df = |w: &[f64], g: &mut [f64]| -> FunctionCallResult {
+            red.grad(w, g);
             Ok(())
         };
-        let f1 = |u: &[f64], g: &mut [f64]| -> FunctionCallResult {
-            nlp.constraints(u, g);
+        let f1 = |w: &[f64], out: &mut [f64]| -> FunctionCallResult {
+            red.f1(w, out);
             Ok(())
         };
-        let jf1t = |u: &[f64], d: &[f64], out: &mut [f64]| -> FunctionCallResult {
-            let mut j = jac.borrow_mut();
-            nlp.jacobian_values(u, &mut j);
-            nlp.jacobian_transpose_product(&j, d, 0..n1, out);
+        let jf1t = |w: &[f64], d: &[f64], out: &mut [f64]| -> FunctionCallResult {
+            red.jf1t(w, d, out);
             Ok(())
         };
-        let set_c = Rectangle::new(Some(&gl), Some(&gu));
         let factory = AlmFactory::new(
             f,
             df,
@@ -73,50 +202,59 @@ impl NlpSolver for OpenSolver {
             Some(jf1t),
             NO_MAPPING,
             NO_JACOBIAN_MAPPING,
-            Some(set_c),
+            Some(Rectangle::new(Some(&cl), Some(&cu))),
             0,
         );
-        let bounds = Rectangle::new(Some(&xl), Some(&xu));
-        let set_c2 = Rectangle::new(Some(&gl), Some(&gu));
-        let set_y = Rectangle::new(Some(&ymin), Some(&ymax));
-        let f1_again = |u: &[f64], g: &mut [f64]| -> FunctionCallResult {
-            nlp.constraints(u, g);
+        let f1_again = |w: &[f64], out: &mut [f64]| -> FunctionCallResult {
+            red.f1(w, out);
             Ok(())
         };
         let problem = AlmProblem::new(
-            bounds,
-            Some(set_c2),
-            Some(set_y),
-            |u: &[f64], xi: &[f64], c: &mut f64| factory.psi(u, xi, c),
-            |u: &[f64], xi: &[f64], g: &mut [f64]| factory.d_psi(u, xi, g),
+            Rectangle::new(Some(&wl), Some(&wu)),
+            Some(Rectangle::new(Some(&cl), Some(&cu))),
+            Some(Rectangle::new(Some(&ymin), Some(&ymax))),
+            |w: &[f64], xi: &[f64], c: &mut f64| factory.psi(w, xi, c),
+            |w: &[f64], xi: &[f64], g: &mut [f64]| factory.d_psi(w, xi, g),
             Some(f1_again),
             NO_MAPPING,
             n1,
             0,
         );
-        let mut cache = AlmCache::new(PANOCCache::new(nx, o.tol, o.lbfgs_memory), n1, 0);
-        let mut x: Vec<f64> = warm
-            .x
+        let mut cache = AlmCache::new(PANOCCache::new(nw, o.tol, o.lbfgs_memory), n1, 0);
+        let mut w: Vec<f64> = warm.x[..red.nu]
             .iter()
-            .zip(xl.iter().zip(&xu))
-            .map(|(v, (l, h))| v.clamp(*l, *h))
+            .enumerate()
+            .map(|(i, v)| v * red.scale[i % 2])
             .collect();
+        w.extend_from_slice(&warm.x[red.nu + red.nzs..]);
+        for (v, (l, h)) in w.iter_mut().zip(wl.iter().zip(&wu)) {
+            *v = v.clamp(*l, *h);
+        }
         let mut opt = AlmOptimizer::new(&mut cache, problem)
             .with_delta_tolerance(o.constraint_tol)
             .with_epsilon_tolerance(o.tol)
             .with_max_outer_iterations(o.max_outer_iterations)
             .with_max_inner_iterations(o.max_inner_iterations)
-            .with_initial_penalty(o.initial_penalty);
-        match opt.solve(&mut x) {
+            .with_initial_penalty(o.initial_penalty)
+            .with_max_duration(std::time::Duration::from_secs_f64(o.max_duration_s));
+        let res = opt.solve(&mut w);
+        red.expand(&w);
+        let x = red.x.borrow().clone();
+        match res {
             Ok(st) => {
+                // Not converged within the limits but (nearly) feasible: accept as "acceptable";
+                // the closed loop still checks the exact geometry of what it applies.
+                let viol = nlp.max_violation(&x);
                 let status = match st.exit_status() {
                     ExitStatus::Converged => SolveStatus::Converged,
-                    other => SolveStatus::Failed(format!("OpEn: {other:?}")),
+                    _ if viol <= 10.0 * o.constraint_tol => SolveStatus::Acceptable,
+                    other => {
+                        SolveStatus::Failed(format!("OpEn: {other:?}, max violation {viol:.2e}"))
+                    }
                 };
-                let objective = nlp.objective(&x);
                 SolveOutcome {
                     status,
-                    objective,
+                    objective: nlp.objective(&x),
                     iterations: st.num_inner_iterations(),
                     objective_per_iteration: vec![],
                     x,

@@ -136,6 +136,9 @@ pub struct Nlp {
     corners: [Point; 4],
     regions: Vec<Polygon>,
     rain_alpha: f64,
+    /// Per-step input change bounds (a, delta).
+    pub rate_lo: [f64; 2],
+    pub rate_hi: [f64; 2],
 }
 
 const NONE: usize = usize::MAX;
@@ -223,6 +226,8 @@ impl Nlp {
             corners,
             regions: d.regions.to_vec(),
             rain_alpha,
+            rate_lo: [b.accel_step[0], steer_step[0]],
+            rate_hi: [b.accel_step[1], steer_step[1]],
         };
         let nx = nlp.num_variables();
         // Variable bounds.
@@ -750,6 +755,52 @@ impl Nlp {
         for r in rows.clone() {
             for e in self.jac_start[r]..self.jac_start[r + 1] {
                 out[self.jac_cols[e] as usize] += vals[e] * d[r - rows.start];
+            }
+        }
+    }
+
+    /// Number of input variables (the first block of x).
+    pub fn num_inputs(&self) -> usize {
+        self.nu
+    }
+
+    /// Single-shooting map: write the states of `x` by rolling the model out from the
+    /// measured states under the inputs stored in `x` (dynamics rows become exactly zero).
+    pub fn rollout_states(&self, x: &mut [f64]) {
+        for k in 0..self.k {
+            let mut z = self.z0[k];
+            for i in 0..self.n {
+                let u = self.u_at(x, k, i as isize);
+                z = self.model.step(&z, &u);
+                let o = self.z_idx(k, i + 1);
+                x[o..o + 4].copy_from_slice(&z);
+            }
+        }
+    }
+
+    /// Adjoint of [`Nlp::rollout_states`]: given the gradient `gx` of a function of the full
+    /// x (inputs, states, hyperplanes) at a rolled-out point, overwrite its input block with
+    /// the total derivative through the dynamics (reverse sweep, analytic Jacobians).
+    pub fn reduce_gradient(&self, x: &[f64], gx: &mut [f64]) {
+        for k in 0..self.k {
+            let zo = self.z_idx(k, self.n);
+            let mut lam = [gx[zo], gx[zo + 1], gx[zo + 2], gx[zo + 3]];
+            for i in (1..=self.n).rev() {
+                let zp = self.z_at(x, k, i - 1);
+                let up = self.u_at(x, k, i as isize - 1);
+                let j = self.model.jacobian(&zp, &up);
+                let uo = self.u_idx(k, i - 1);
+                for c in 0..2 {
+                    gx[uo + c] += (0..4).map(|r| j.ju[r][c] * lam[r]).sum::<f64>();
+                }
+                if i >= 2 {
+                    let zpo = self.z_idx(k, i - 1);
+                    let mut next = [0.0; 4];
+                    for c in 0..4 {
+                        next[c] = gx[zpo + c] + (0..4).map(|r| j.jz[r][c] * lam[r]).sum::<f64>();
+                    }
+                    lam = next;
+                }
             }
         }
     }
