@@ -1,16 +1,156 @@
 //! `rsma-iov platoon ...` (owned by the platoon controller; see crates/platoon).
+//!
+//! `rsma-iov platoon simulate --scenario s1|s2|FILE [--vehicles K] [--weather dry|rain]
+//! [--steps T] [--out DIR]` runs the closed-loop NMPC and writes `trajectory.csv`,
+//! `scenario.json`, `summary.json`, `solver_log.json` and the figures into DIR.
 
-use clap::Subcommand;
+use anyhow::{bail, Context};
+use clap::{Args, Subcommand};
+use rsma_platoon::{io, plot, simulate, Backend, Scenario, ScenarioFile, Settings, Weather};
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, Subcommand)]
 pub enum PlatoonCommand {
     /// Closed-loop NMPC simulation of a scenario.
-    Simulate {
-        #[arg(long)]
-        scenario: String,
-    },
+    Simulate(SimulateArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    /// `s1` (obstacle), `s2` (crossroad zone) or a path to a scenario JSON file (the format
+    /// of the `scenario.json` this command writes).
+    #[arg(long)]
+    scenario: String,
+    /// Platoon size K_total (LV + followers), 2..=10.
+    #[arg(long, default_value_t = 4)]
+    vehicles: usize,
+    /// Road condition: `dry` or `rain` (eqs 33-34).
+    #[arg(long)]
+    weather: Option<String>,
+    /// Number of closed-loop steps T (dt = 0.05 s); default: the scenario's (100).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Output directory (created if needed).
+    #[arg(long, default_value = "out/platoon")]
+    out: PathBuf,
+    /// NLP backend: `open` (default) or `ipopt`.
+    #[arg(long, default_value = "open")]
+    solver: String,
+    /// NMPC horizon zeta (steps).
+    #[arg(long)]
+    horizon: Option<usize>,
+    /// Skip the PNG/SVG figures.
+    #[arg(long)]
+    no_plots: bool,
+}
+
+fn load_scenario(a: &SimulateArgs) -> anyhow::Result<Scenario> {
+    let name = a.scenario.as_str();
+    let lower = name.to_ascii_lowercase();
+    let mut s = if lower == "s1" || lower == "s2" || !Path::new(name).exists() {
+        if lower.ends_with(".json") {
+            bail!("invalid scenario: file `{name}` does not exist");
+        }
+        Scenario::by_name(name, a.vehicles)?
+    } else {
+        let text = std::fs::read_to_string(name)
+            .with_context(|| format!("reading scenario file `{name}`"))?;
+        let file: ScenarioFile = serde_json::from_str(&text).with_context(|| {
+            format!("invalid scenario file `{name}` (see scenario.json of a run for the format)")
+        })?;
+        let stem = Path::new(name)
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("custom");
+        Scenario::from_file(&file, stem, a.vehicles)?
+    };
+    if let Some(w) = &a.weather {
+        s = s.with_weather(w.parse::<Weather>()?);
+    }
+    if let Some(t) = a.steps {
+        s = s.with_steps(t);
+    }
+    s.validate()?;
+    Ok(s)
+}
+
+fn write(path: &Path, text: &str) -> anyhow::Result<()> {
+    std::fs::write(path, text).with_context(|| format!("writing {}", path.display()))
+}
+
+fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
+    let scenario = load_scenario(&a)?;
+    let mut b = Settings::builder().backend(a.solver.parse::<Backend>()?);
+    if let Some(h) = a.horizon {
+        b = b.horizon(h);
+    }
+    let settings = b.build()?;
+    eprintln!(
+        "platoon: {} with {} vehicles, {:?} road, {} steps, {:?} backend, horizon {}",
+        scenario.name,
+        scenario.num_vehicles(),
+        scenario.weather,
+        scenario.steps,
+        settings.backend,
+        settings.horizon
+    );
+    let result = simulate(&scenario, &settings, None)?;
+    std::fs::create_dir_all(&a.out)
+        .with_context(|| format!("creating output directory {}", a.out.display()))?;
+    write(
+        &a.out.join("trajectory.csv"),
+        &io::trajectory_csv(&result.trajectory),
+    )?;
+    write(
+        &a.out.join("scenario.json"),
+        &serde_json::to_string_pretty(&io::scenario_json(&scenario))?,
+    )?;
+    let summary = io::summary_json(&scenario, &settings, &result);
+    write(
+        &a.out.join("summary.json"),
+        &serde_json::to_string_pretty(&summary)?,
+    )?;
+    write(
+        &a.out.join("solver_log.json"),
+        &serde_json::to_string(&io::solver_log_json(&result))?,
+    )?;
+    if !a.no_plots {
+        plot::write_figures(&scenario, &result, &a.out).context("writing figures")?;
+    }
+    let e = &result.evaluation;
+    eprintln!(
+        "platoon: solve ms median {:.2} / p95 {:.2} / max {:.2}; failed steps {}; min vehicle distance {:.3} m; \
+         closed-loop cost {:.3}; task completed: {}",
+        e.solve_ms.median,
+        e.solve_ms.p95,
+        e.solve_ms.max,
+        result.failed_steps,
+        e.min_vehicle_distance_m,
+        e.closed_loop_cost,
+        e.task.completed
+    );
+    for f in &e.task.failures {
+        eprintln!("platoon: task not completed: {f}");
+    }
+    eprintln!("platoon: wrote {}", a.out.display());
+    if e.collision {
+        bail!(
+            "the closed loop produced a collision (min vehicle distance {:.3} m); see {}",
+            e.min_vehicle_distance_m,
+            a.out.display()
+        );
+    }
+    if result.failed_steps > 0 {
+        bail!(
+            "{} NMPC steps failed and used the fallback; the run is incomplete (summary.json \"complete\": false)",
+            result.failed_steps
+        );
+    }
+    Ok(())
 }
 
 pub fn run(cmd: PlatoonCommand) -> anyhow::Result<()> {
-    anyhow::bail!("`platoon {cmd:?}` is not implemented yet")
+    match cmd {
+        PlatoonCommand::Simulate(a) => simulate_cmd(a),
+    }
 }

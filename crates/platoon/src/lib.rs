@@ -19,6 +19,7 @@ pub mod error;
 pub mod geometry;
 pub mod io;
 pub mod nmpc;
+pub mod plot;
 pub mod reference;
 pub mod scenario;
 pub mod settings;

@@ -204,7 +204,14 @@ impl Scenario {
         check_vehicle_count(k_total)?;
         let road = Road::default();
         let initial = (0..k_total)
-            .map(|k| [-10.0 * k as f64, road.lane_centers_y[k % 3], 0.0, 15.0])
+            .map(|k| {
+                [
+                    -10.0 * k as f64 + 0.0,
+                    road.lane_centers_y[k % 3],
+                    0.0,
+                    15.0,
+                ]
+            })
             .collect();
         Ok(Self {
             name: name.to_string(),
