@@ -65,7 +65,7 @@ pub fn run(cmd: DownlinkCommand) -> anyhow::Result<()> {
             let text = read(&input)?;
             let problem =
                 io::parse_slot_case(&text).with_context(|| format!("in {}", input.display()))?;
-            let settings = SolverSettings::builder().starts(starts).build();
+            let settings = SolverSettings::builder().starts(starts).threads(0).build();
             let sol = solve_slot(&problem, &settings)?;
             if let (true, Some(p)) = (sol.feasible, &sol.precoders) {
                 // the reported C0 must be what the returned precoders achieve, from scratch

@@ -1,1 +1,137 @@
-fn main() {}
+//! Criterion benchmarks of the downlink engine (docs/design/downlink.md quotes them).
+//!
+//! `cargo bench -p rsma-downlink` ; set RAYON_NUM_THREADS to pin the pool.
+
+use std::time::Duration;
+
+use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion};
+use rsma_downlink::channel::{channels_from_positions, ChannelModel, Pose};
+use rsma_downlink::latency::{solve_latency_with, LatencyOptions};
+use rsma_downlink::{solve_slot, Scheme, SlotProblem, SolverSettings};
+
+fn platoon_positions(k: usize, shift: f64) -> Vec<(f64, f64)> {
+    // three lanes, 10 m spacing behind the LV
+    (0..k)
+        .map(|i| (-10.0 * (1 + i / 3) as f64 - shift, [0.0, 3.7, -3.7][i % 3]))
+        .collect()
+}
+
+fn case(
+    k: usize,
+    m: usize,
+    scheme: Scheme,
+    model: ChannelModel,
+    shift: f64,
+    rth: f64,
+) -> SlotProblem {
+    let h = channels_from_positions(
+        Pose {
+            x: 0.0,
+            y: 0.0,
+            heading: 0.0,
+        },
+        &platoon_positions(k, shift),
+        m,
+        model,
+        7,
+    )
+    .unwrap();
+    let mut p = SlotProblem::new(scheme, 5e6, -174.0, 25.0, h, vec![rth; k]);
+    p.csit_error = vec![0.02; k];
+    p
+}
+
+fn slot(c: &mut Criterion) {
+    let mut g = c.benchmark_group("slot_k4_m4");
+    g.sample_size(20)
+        .measurement_time(Duration::from_secs(8))
+        .warm_up_time(Duration::from_secs(1));
+    for threads in [1usize, 2] {
+        let s = SolverSettings::builder().threads(threads).build();
+        for scheme in [Scheme::Rsma, Scheme::Mulp, Scheme::Noma] {
+            for (name, model) in [
+                (
+                    "rician",
+                    ChannelModel::Rician {
+                        mu: 2.0,
+                        k_factor: 5.0,
+                    },
+                ),
+                ("ula", ChannelModel::UlaLos { mu: 2.0 }),
+            ] {
+                let p = case(4, 4, scheme, model, 0.0, 2e6);
+                g.bench_with_input(
+                    BenchmarkId::new(format!("{}-{name}-t{threads}", scheme.name()), 4),
+                    &p,
+                    |b, p| b.iter(|| solve_slot(p, &s).unwrap()),
+                );
+            }
+        }
+    }
+    g.finish();
+    let mut g = c.benchmark_group("slot_k9_m16");
+    g.sample_size(10)
+        .measurement_time(Duration::from_secs(10))
+        .warm_up_time(Duration::from_secs(1));
+    let s = SolverSettings::builder().threads(2).build();
+    for scheme in [Scheme::Rsma, Scheme::Mulp] {
+        let p = case(
+            9,
+            16,
+            scheme,
+            ChannelModel::Rician {
+                mu: 2.0,
+                k_factor: 5.0,
+            },
+            0.0,
+            2e6,
+        );
+        g.bench_function(scheme.name(), |b| b.iter(|| solve_slot(&p, &s).unwrap()));
+    }
+    g.finish();
+}
+
+fn latency(c: &mut Criterion) {
+    let mut g = c.benchmark_group("latency_t100_k4_m4");
+    g.sample_size(10)
+        .measurement_time(Duration::from_secs(20))
+        .warm_up_time(Duration::from_secs(1));
+    let slots: Vec<SlotProblem> = (0..100)
+        .map(|t| {
+            case(
+                4,
+                4,
+                Scheme::Rsma,
+                ChannelModel::Rician {
+                    mu: 2.0,
+                    k_factor: 5.0,
+                },
+                0.7 * t as f64 * 0.05,
+                2e6,
+            )
+        })
+        .collect();
+    let s = SolverSettings::default();
+    // model never completes: every slot solved (worst case); and a realistic B0
+    for (name, bits) in [("all-slots", 1e30), ("b0-20-slots", 20.0 * 0.05 * 1.0e8)] {
+        g.bench_function(name, |b| {
+            b.iter(|| {
+                solve_latency_with(
+                    &slots,
+                    bits,
+                    0.05,
+                    &s,
+                    &LatencyOptions {
+                        threads: 2,
+                        ..Default::default()
+                    },
+                )
+                .unwrap()
+            })
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, slot, latency);
+criterion_main!(benches);

@@ -1,6 +1,18 @@
 use rsma_downlink::channel::*;
 use rsma_downlink::*;
 fn main() {
+    let starts: usize = std::env::args()
+        .nth(1)
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(3);
+    let tol: f64 = std::env::args()
+        .nth(2)
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(1e-5);
+    let ctol: f64 = std::env::args()
+        .nth(3)
+        .map(|s| s.parse().unwrap())
+        .unwrap_or(1e-8);
     let fvs = [(-10.0, 0.0), (-20.0, 3.7), (-30.0, -3.7), (-40.0, 0.0)];
     for model in [
         ChannelModel::Rayleigh { mu: 2.0 },
@@ -22,11 +34,21 @@ fn main() {
         for scheme in [Scheme::Mulp, Scheme::Rsma, Scheme::Noma] {
             for rth in [1e6, 2e7] {
                 let p = SlotProblem::new(scheme, 5e6, -174.0, 25.0, h.clone(), vec![rth; 4]);
-                let s = SolverSettings::default();
-                let t = std::time::Instant::now();
-                let sol = solve_slot(&p, &s).unwrap();
-                println!("{model:?} {scheme:?} rth={rth:.0e} feas={} C0={:.6e} it={} tot_it={} starts={}/{} t={:.2}ms split={:?} reason={:?}",
-                    sol.feasible, sol.multicast_bps, sol.iterations, sol.total_iterations, sol.starts_feasible, sol.starts_tried, t.elapsed().as_secs_f64()*1e3, sol.common_split_bps.as_ref().map(|v| v.iter().map(|x| (x/1e3).round()).collect::<Vec<_>>()), sol.infeasible_reason);
+                let s = SolverSettings::builder()
+                    .starts(starts)
+                    .tolerance(tol)
+                    .conic_tolerance(ctol)
+                    .build();
+                let mut best = f64::INFINITY;
+                let mut sol = None;
+                for _ in 0..3 {
+                    let t = std::time::Instant::now();
+                    sol = Some(solve_slot(&p, &s).unwrap());
+                    best = best.min(t.elapsed().as_secs_f64());
+                }
+                let sol = sol.unwrap();
+                println!("{:?} {scheme:?} rth={rth:.0e} feas={} C0={:.7e} it={} tot_it={} starts={}/{} t={:.2}ms per-it={:.3}ms",
+                    model, sol.feasible, sol.multicast_bps, sol.iterations, sol.total_iterations, sol.starts_feasible, sol.starts_tried, best*1e3, best*1e3/sol.total_iterations as f64);
             }
         }
     }

@@ -475,6 +475,8 @@ fn conic_settings(s: &SolverSettings) -> DefaultSettings<f64> {
         .tol_gap_abs(s.conic_tolerance)
         .tol_gap_rel(s.conic_tolerance)
         .tol_feas(s.conic_tolerance)
+        .iterative_refinement_max_iter(s.conic_refinement_max_iter)
+        .iterative_refinement_reltol(s.conic_refinement_reltol)
         .build()
         .expect("static Clarabel settings are valid")
 }

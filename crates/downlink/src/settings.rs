@@ -15,7 +15,8 @@ pub struct SolverSettings {
     /// Weight Q_h of the CSIT-error penalty Q_h * sum_k Gamma-hat_k of (20a); 0 disables it.
     /// The penalty (watts) is subtracted from the per-slot objective C0 in bit/s/Hz.
     pub q_h: f64,
-    /// Threads for parallel starts (1 = sequential, 0 = rayon's global pool).
+    /// Parallel starts: 1 = sequential, anything else = rayon's global pool (size it with
+    /// RAYON_NUM_THREADS). The latency planner parallelises over slots instead.
     pub threads: usize,
     /// Margin (bit/s/Hz) added to the unicast demands inside the subproblem so that the
     /// from-scratch rates meet the demands despite conic-solver tolerances.
@@ -24,6 +25,11 @@ pub struct SolverSettings {
     pub conic_max_iter: u32,
     /// Clarabel's gap/feasibility tolerances.
     pub conic_tolerance: f64,
+    /// Clarabel's iterative-refinement step limit (Clarabel's default is 10; 3 measured ~7%
+    /// faster on K=4, M=4 with the same SCA results; see docs/design/downlink.md).
+    pub conic_refinement_max_iter: u32,
+    /// Clarabel's iterative-refinement relative tolerance (Clarabel's default 1e-13).
+    pub conic_refinement_reltol: f64,
 }
 
 impl Default for SolverSettings {
@@ -38,6 +44,8 @@ impl Default for SolverSettings {
             demand_margin: 1e-7,
             conic_max_iter: 100,
             conic_tolerance: 1e-8,
+            conic_refinement_max_iter: 3,
+            conic_refinement_reltol: 1e-10,
         }
     }
 }
@@ -77,6 +85,8 @@ impl SolverSettingsBuilder {
     setter!(demand_margin, f64);
     setter!(conic_max_iter, u32);
     setter!(conic_tolerance, f64);
+    setter!(conic_refinement_max_iter, u32);
+    setter!(conic_refinement_reltol, f64);
 
     /// Finish; clamps `starts` to at least 1 and `max_sca_iterations` to at least 1.
     pub fn build(mut self) -> SolverSettings {

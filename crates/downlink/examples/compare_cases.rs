@@ -1,0 +1,95 @@
+//! Writes the cases of bench/compare/downlink (normalised problems, the deterministic starts,
+//! the settings) together with the Rust results and timings, as JSON on stdout.
+//! Run by bench/compare/downlink/compare.py; not meant to be called by hand.
+
+use std::time::Instant;
+
+use rsma_downlink::channel::{channels_from_positions, ChannelModel, Pose};
+use rsma_downlink::starts;
+use rsma_downlink::{solve_slot, Scheme, SlotProblem, SolverSettings};
+use serde_json::{json, Value};
+
+fn cvec(v: &[num_complex::Complex64]) -> Value {
+    Value::Array(v.iter().map(|c| json!([c.re, c.im])).collect())
+}
+
+fn main() {
+    let reps: usize = std::env::args()
+        .nth(1)
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(20);
+    let settings = SolverSettings::default();
+    let fvs = [(-10.0, 0.0), (-20.0, 3.7), (-30.0, -3.7), (-40.0, 0.0)];
+    let mut cases = Vec::new();
+    let models = [
+        (
+            "rician",
+            ChannelModel::Rician {
+                mu: 2.0,
+                k_factor: 5.0,
+            },
+            2e6,
+            0.02,
+        ),
+        ("rayleigh", ChannelModel::Rayleigh { mu: 2.0 }, 5e6, 0.0),
+        ("ula", ChannelModel::UlaLos { mu: 2.0 }, 2e6, 0.05),
+        ("paper", ChannelModel::Paper { mu: 2.0 }, 2e7, 0.0),
+    ];
+    for (name, model, rth, eps) in models {
+        let h = channels_from_positions(
+            Pose {
+                x: 0.0,
+                y: 0.0,
+                heading: 0.0,
+            },
+            &fvs,
+            4,
+            model,
+            7,
+        )
+        .unwrap();
+        for scheme in [Scheme::Rsma, Scheme::Mulp, Scheme::Noma] {
+            let mut p = SlotProblem::new(scheme, 5e6, -174.0, 25.0, h.clone(), vec![rth; 4]);
+            p.csit_error = vec![eps; 4];
+            let np = p.normalize().unwrap();
+            let recipes = starts::recipes(scheme, settings.starts);
+            let st: Vec<Value> = recipes
+                .iter()
+                .map(|r| Value::Array(starts::build(&np, r).iter().map(|v| cvec(v)).collect()))
+                .collect();
+            // warm-up, then the median of `reps` solves
+            let mut sol = solve_slot(&p, &settings).unwrap();
+            let mut times = Vec::with_capacity(reps);
+            for _ in 0..reps {
+                let t = Instant::now();
+                sol = solve_slot(&p, &settings).unwrap();
+                times.push(t.elapsed().as_secs_f64());
+            }
+            times.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            cases.push(json!({
+                "name": format!("{name}-{}", scheme.name()),
+                "scheme": scheme.name(),
+                "g": np.g.iter().map(|v| cvec(v)).collect::<Vec<_>>(),
+                "err_var": np.err_var,
+                "rth": np.rth,
+                "starts": st,
+                "rust": {
+                    "feasible": sol.feasible,
+                    "c0": sol.multicast_bps / p.bandwidth_hz,
+                    "median_seconds": times[times.len() / 2],
+                    "sca_iterations_total": sol.total_iterations,
+                }
+            }));
+        }
+    }
+    let out = json!({
+        "settings": {
+            "max_sca_iterations": settings.max_sca_iterations,
+            "tolerance": settings.tolerance,
+            "demand_margin": settings.demand_margin,
+            "rs_from_mulp": settings.rs_from_mulp,
+        },
+        "cases": cases,
+    });
+    println!("{out}");
+}
