@@ -37,19 +37,19 @@ def structure(scheme, g):
     if scheme in ("rsma", "mulp"):
         priv = list(range(1, k + 1))
         for u in range(k):
-            links.append((0, u, priv, list(range(0, k + 1)), u))
+            links.append((0, u, priv, list(range(0, k + 1)), u, (k + u, 1 + u)))
         for u in range(k):
-            links.append((1 + u, u, [i for i in priv if i != 1 + u], priv, u))
+            links.append((1 + u, u, [i for i in priv if i != 1 + u], priv, u, None))
         return k + 1, links
     order = noma_order(g)
     for i in range(k):
         for j in range(i, k):
-            links.append((order[i], order[j], order[i + 1:], order[i:], order[i]))
+            links.append((order[i], order[j], order[i + 1:], order[i:], order[i], None))
     return k, links
 
 
 def link_value(g, s_err, link, q):
-    s, u, inter, errs, _ = link
+    s, u, inter, errs = link[:4]
     sig = np.vdot(g[u], q[s])
     xi = sum(abs(np.vdot(g[u], q[i])) ** 2 for i in inter) + s_err[u] * sum(np.vdot(q[i], q[i]).real for i in errs) + 1.0
     return sig, xi, abs(sig) ** 2 / xi
@@ -89,8 +89,9 @@ class Subproblem:
         self.d = cp.Parameter(nl)
         self.e = cp.Parameter(nl)
         self.L = cp.Parameter(nl)
-        self.cre = [[cp.Parameter(2 * m) for _ in l[2]] for l in links]
-        self.cim = [[cp.Parameter(2 * m) for _ in l[2]] for l in links]
+        self.ratio = cp.Parameter(nl)  # xi_p^n / xi_c^n of chained common links
+        self.cre = [[cp.Parameter(2 * m) for _ in (l[2] if l[5] is None else [0])] for l in links]
+        self.cim = [[cp.Parameter(2 * m) for _ in (l[2] if l[5] is None else [0])] for l in links]
         cons = []
         if phase2 and scheme != "noma":
             cons.append(self.obj >= 0)
@@ -99,9 +100,16 @@ class Subproblem:
         cons.append(cp.sum(self.pi) <= 1)
         for s in range(n_streams):
             cons.append(cp.sum_squares(cp.multiply(self.amp[s], self.x[s])) <= self.pi[s])
-        for li, (s, u, inter, errs, dem) in enumerate(links):
+        self.cone_inter = []
+        for li, (s, u, inter, errs, dem, chain) in enumerate(links):
             cons.append(self.theta[li] - self.p3[li] <= self.p1[li] @ self.x[s] - self.p2[li] * self.y[li])
-            lhs = self.y[li] - self.d[li] - self.e[li] * cp.sum(cp.hstack([self.pi[i] for i in errs]))
+            if chain is not None:
+                # xi^c >= xi^p + |g^H q_u|^2 + s ||q_c||^2 (as in sca.rs)
+                inter = [chain[1]]
+                lhs = self.y[li] - self.ratio[li] * self.y[chain[0]] - self.e[li] * self.pi[errs[0]]
+            else:
+                lhs = self.y[li] - self.d[li] - self.e[li] * cp.sum(cp.hstack([self.pi[i] for i in errs]))
+            self.cone_inter.append(inter)
             if inter:
                 terms = []
                 for n_i, i in enumerate(inter):
@@ -132,9 +140,14 @@ class Subproblem:
         self.amp.value = amp
         p2 = np.zeros(len(self.links)); p3 = np.zeros(len(self.links))
         d = np.zeros(len(self.links)); e = np.zeros(len(self.links)); L = np.zeros(len(self.links))
+        ratio = np.zeros(len(self.links))
+        xis = [link_value(g, s_err, l, q)[1] for l in self.links]
         for li, link in enumerate(self.links):
-            s, u, inter, errs, _ = link
+            s, u, inter, errs, _, chain = link
             sig, xi, sinr = link_value(g, s_err, link, q)
+            if chain is not None:
+                ratio[li] = xis[chain[0]] / xi
+                inter = [chain[1]]
             v = 1.0 + sinr
             u2 = abs(sig) ** 2
             coef = sinr / v
@@ -146,7 +159,7 @@ class Subproblem:
             p1[0::2] = 2 * coef * w.real
             p1[1::2] = 2 * coef * w.imag
             self.p1[li].value = p1
-            p2[li] = coef; p3[li] = 1.0 / v; d[li] = 1.0 / xi; e[li] = s_err[u] / xi; L[li] = math.log2(v)
+            p2[li] = coef; p3[li] = 1.0 / v; d[li] = 0.0 if chain is not None else 1.0 / xi; e[li] = s_err[u] / xi; L[li] = math.log2(v)
             for n_i, i in enumerate(inter):
                 c = amp[i] / math.sqrt(xi)  # Rust carries 2c in its rotated cone
                 cre = np.empty(2 * m); cim = np.empty(2 * m)
@@ -154,12 +167,15 @@ class Subproblem:
                 cim[0::2] = -c * g[u].imag; cim[1::2] = c * g[u].real
                 self.cre[li][n_i].value = cre
                 self.cim[li][n_i].value = cim
+        self.ratio.value = ratio
         self.p2.value = p2; self.p3.value = p3; self.d.value = d; self.e.value = e; self.L.value = L
         return amp
 
+    OPTIONS = {}
+
     def solve(self):
         try:
-            self.problem.solve(solver=cp.CLARABEL)
+            self.problem.solve(solver=cp.CLARABEL, **Subproblem.OPTIONS)
         except cp.error.SolverError:
             return False
         return self.problem.status in ("optimal", "optimal_inaccurate")
@@ -259,6 +275,11 @@ def main():
     print("running:", " ".join(cmd), file=sys.stderr)
     data = json.loads(subprocess.check_output(cmd, cwd=ROOT))
     settings = data["settings"]
+    # the same Clarabel settings as the Rust side
+    t = settings["conic_tolerance"]
+    Subproblem.OPTIONS = dict(tol_gap_abs=t, tol_gap_rel=t, tol_feas=t, max_iter=settings["conic_max_iter"],
+                              iterative_refinement_max_iter=settings["conic_refinement_max_iter"],
+                              iterative_refinement_reltol=settings["conic_refinement_reltol"])
     print(f"{'case':<18} {'rust ms':>9} {'cvxpy ms':>10} {'ratio':>7} {'it rs':>6} {'it py':>6} {'C0 rust':>10} {'C0 cvxpy':>10} {'rel diff':>9}")
     ratios = []; diffs = []
     for case in data["cases"]:

@@ -88,6 +88,10 @@ fn main() {
             "tolerance": settings.tolerance,
             "demand_margin": settings.demand_margin,
             "rs_from_mulp": settings.rs_from_mulp,
+            "conic_tolerance": settings.conic_tolerance,
+            "conic_max_iter": settings.conic_max_iter,
+            "conic_refinement_max_iter": settings.conic_refinement_max_iter,
+            "conic_refinement_reltol": settings.conic_refinement_reltol,
         },
         "cases": cases,
     });

@@ -42,6 +42,11 @@ pub(crate) struct Link {
     pub error_streams: Vec<usize>,
     /// NOMA: whose demand this link's rate must carry.
     pub demand_of: usize,
+    /// RS/MU-LP common links: (private link of the same user, that user's private stream).
+    /// The common interference is then written as xi^c >= xi^p + |g^H q_u|^2 + s ||q_c||^2,
+    /// which equals 26d but repeats none of the private-interference rows (about half the
+    /// nonzeros of the subproblem).
+    pub chain: Option<(usize, usize)>,
 }
 
 /// Streams and links of a scheme.
@@ -71,6 +76,7 @@ impl Structure {
                         interferers: privates.clone(),
                         error_streams: (0..=k).collect(),
                         demand_of: u,
+                        chain: Some((k + u, 1 + u)),
                     });
                 }
                 for u in 0..k {
@@ -80,6 +86,7 @@ impl Structure {
                         interferers: privates.iter().cloned().filter(|&i| i != 1 + u).collect(),
                         error_streams: privates.clone(),
                         demand_of: u,
+                        chain: None,
                     });
                 }
                 Structure {
@@ -102,6 +109,7 @@ impl Structure {
                             interferers: order[i + 1..].to_vec(),
                             error_streams: order[i..].to_vec(),
                             demand_of: order[i],
+                            chain: None,
                         });
                     }
                 }
@@ -380,24 +388,39 @@ fn build(
     }
 
     // ---- interference (25b/26d): y - e sum_E pi - 1/xi >= sum_I |c g^H x_i|^2 ----
+    // (chained common links: y - r y_p - e pi_c >= |c g^H x_u|^2 with r = xi_p^n / xi^n)
     for (l, (link, val)) in st.links.iter().zip(&vals).enumerate() {
         if link.interferers.is_empty() {
             continue;
         }
-        let d = 1.0 / val.xi;
         let e = np.err_var[link.user] / val.xi;
-        let r0 = t.row(1.0 - d);
-        t.push(r0, yv(l), -1.0);
-        for &s in &link.error_streams {
-            t.push(r0, pi(s), e);
-        }
-        let r1 = t.row(-1.0 - d);
-        t.push(r1, yv(l), -1.0);
-        for &s in &link.error_streams {
-            t.push(r1, pi(s), e);
+        let (d, errs, inters, chain): (f64, &[usize], Vec<usize>, Option<(usize, f64)>) =
+            match link.chain {
+                Some((pl, ps)) => (
+                    0.0,
+                    &link.error_streams[..1],
+                    vec![ps],
+                    Some((pl, vals[pl].xi / val.xi)),
+                ),
+                None => (
+                    1.0 / val.xi,
+                    &link.error_streams[..],
+                    link.interferers.clone(),
+                    None,
+                ),
+            };
+        for off in [1.0, -1.0] {
+            let r = t.row(off - d);
+            t.push(r, yv(l), -1.0);
+            for &s in errs {
+                t.push(r, pi(s), e);
+            }
+            if let Some((pl, ratio)) = chain {
+                t.push(r, yv(pl), ratio);
+            }
         }
         let g = &np.g[link.user];
-        for &i in &link.interferers {
+        for &i in &inters {
             let c = 2.0 * amp[i] / val.xi.sqrt();
             let rre = t.row(0.0);
             let rim = t.row(0.0);
@@ -409,9 +432,7 @@ fn build(
                 t.push(rim, xr(i, a), c * g[a].im);
             }
         }
-        cones.push(SupportedConeT::SecondOrderConeT(
-            2 + 2 * link.interferers.len(),
-        ));
+        cones.push(SupportedConeT::SecondOrderConeT(2 + 2 * inters.len()));
     }
 
     // ---- exponential cones (24a/26b): th >= exp(ln2 (alpha - log2 v)) ----

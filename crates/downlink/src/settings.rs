@@ -23,7 +23,9 @@ pub struct SolverSettings {
     pub demand_margin: f64,
     /// Clarabel's interior-point iteration limit per subproblem.
     pub conic_max_iter: u32,
-    /// Clarabel's gap/feasibility tolerances.
+    /// Clarabel's gap/feasibility tolerances (1e-6: the same SCA results as 1e-8 to ~1e-7
+    /// relative in our runs, with fewer interior-point iterations; every accepted point is
+    /// re-checked from scratch anyway).
     pub conic_tolerance: f64,
     /// Clarabel's iterative-refinement step limit (Clarabel's default is 10; 3 measured ~7%
     /// faster on K=4, M=4 with the same SCA results; see docs/design/downlink.md).
@@ -41,9 +43,9 @@ impl Default for SolverSettings {
             rs_from_mulp: true,
             q_h: 0.0,
             threads: 1,
-            demand_margin: 1e-7,
+            demand_margin: 1e-6,
             conic_max_iter: 100,
-            conic_tolerance: 1e-8,
+            conic_tolerance: 1e-6,
             conic_refinement_max_iter: 3,
             conic_refinement_reltol: 1e-10,
         }

@@ -431,6 +431,10 @@ fn decomposed_latency_equals_joint_solve() {
     .unwrap();
     let c: Vec<f64> = probe.slots.iter().map(|s| s.multicast_bps * dt).collect();
     assert!(probe.latency_slots.is_none());
+    let cold: Vec<f64> = slots
+        .iter()
+        .map(|p| solve_slot(p, &settings).unwrap().multicast_bps * dt)
+        .collect();
     for (n, b0) in [
         (1usize, 0.5 * c[0]),
         (2, c[0] + 0.5 * c[1]),
@@ -450,7 +454,8 @@ fn decomposed_latency_equals_joint_solve() {
         let (joint, bits) = solve_joint_bruteforce(&slots, b0, dt, &settings).unwrap();
         assert_eq!(dec.latency_slots, Some(n));
         assert_eq!(joint, Some(n));
-        let prefix: f64 = c[..n].iter().sum();
+        // the joint solve from the same cold starts delivers what the per-slot solves do
+        let prefix: f64 = cold[..n].iter().sum();
         assert!(
             rel(bits[n - 1], prefix) < 1e-3,
             "joint {} vs decomposed {prefix}",
