@@ -18,7 +18,7 @@
 
 use std::fmt;
 
-use crate::coupling::Trajectory;
+use rsma_platoon::Trajectory;
 
 /// What the driver needs from a downlink solve on a fixed trajectory (sub-problem 20).
 #[derive(Debug, Clone, PartialEq)]

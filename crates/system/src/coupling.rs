@@ -2,32 +2,11 @@
 //! Descent Framework"): vehicle states set the CSIT error (eq 12) and, through the positions, the
 //! channels (eq 13); the precoders set the communication term of the control cost (eq 31).
 //!
-//! Everything here is a pure function of plain arrays, so it is shared by the BCD driver, the
-//! tests and the reproduction without depending on either solver crate's types.
+//! Pure functions, shared by the BCD driver, the tests and the reproduction.
 
-/// State z = [x, y, heading, v] (eq 15), SI units and radians.
-pub type State = [f64; 4];
-/// Input u = [a, steering] (eq 15).
-pub type Input = [f64; 2];
+use rsma_downlink::Complex64;
 
-/// A platoon trajectory: `states[v][j]` for vehicle v (0 = LV) and step j = 0..=T,
-/// `inputs[v][j]` applied from step j to j+1 (j = 0..T-1).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Trajectory {
-    pub dt: f64,
-    pub states: Vec<Vec<State>>,
-    pub inputs: Vec<Vec<Input>>,
-}
-
-impl Trajectory {
-    pub fn vehicles(&self) -> usize {
-        self.states.len()
-    }
-    /// Number of slots T (inputs per vehicle).
-    pub fn slots(&self) -> usize {
-        self.inputs.first().map_or(0, Vec::len)
-    }
-}
+pub use rsma_platoon::{Input, State, Trajectory};
 
 /// The state bound z_max of eq 12.
 ///
@@ -43,18 +22,6 @@ pub fn state_bound(v_max: f64, y_max: f64, slots: usize, dt: f64) -> State {
         std::f64::consts::FRAC_PI_2,
         v_max,
     ]
-}
-
-fn norm(v: &[f64]) -> f64 {
-    v.iter().map(|x| x * x).sum::<f64>().sqrt()
-}
-
-/// The motion-related CSIT error coefficient of eq 12:
-/// eps = || z - z_est ||_2 / (2 || z_max ||_2), clamped below 1 (the error model of eq 11
-/// needs eps in [0, 1)).
-pub fn csit_error(z: &State, z_est: &State, z_max: &State) -> f64 {
-    let gap: Vec<f64> = z.iter().zip(z_est).map(|(a, b)| a - b).collect();
-    (norm(&gap) / (2.0 * norm(z_max))).min(EPS_CAP)
 }
 
 /// Largest eps we pass on: 1 - 1e-6 (eps = 1 would mean no channel knowledge at all).
@@ -86,57 +53,42 @@ pub fn estimated_states(
         .collect()
 }
 
-/// eps_k(j) for every follower k (vehicle k+1) and slot j = 0..T-1 (eq 12).
+/// eps_k(j) of eq 12 for every follower k (vehicle k+1) and slot j = 0..T-1, by
+/// [`rsma_downlink::csit::motion_epsilon`], clamped to [`EPS_CAP`].
 pub fn csit_errors(traj: &Trajectory, z_est: &[Vec<State>], z_max: &State) -> Vec<Vec<f64>> {
-    (1..traj.vehicles())
+    (1..traj.num_vehicles())
         .map(|v| {
-            (0..traj.slots())
-                .map(|j| csit_error(&traj.states[v][j], &z_est[v][j], z_max))
+            (0..traj.steps())
+                .map(|j| rsma_downlink::csit::motion_epsilon(&traj.states[v][j], &z_est[v][j], z_max, EPS_CAP))
                 .collect()
         })
         .collect()
 }
 
-/// Per-entry variance of the CSIT error, s_k = eps^2 / (1 - eps^2) * ||h||^2 / M (eqs 11-12):
-/// the estimate carries the fraction 1 - eps^2 of the gain and the error the fraction eps^2.
-pub fn error_variance(eps: f64, channel_gain: f64, antennas: usize) -> f64 {
-    eps * eps / (1.0 - eps * eps) * channel_gain / antennas as f64
-}
-
 /// The CSIT-error penalty Gamma-hat_k of (19a)/(20a) in units of the noise power:
-/// the expected power that the error leaks from follower k's private precoder,
-/// E|e_k^H p_k|^2 / sigma^2 = s_k ||p_k||^2 / sigma^2 (our reading of Gamma-hat = eps^2 Gamma,
-/// docs/model/system.md).
-pub fn csit_penalty(
-    eps: f64,
-    channel_gain: f64,
-    private_power: f64,
-    antennas: usize,
-    noise_power: f64,
-) -> f64 {
-    error_variance(eps, channel_gain, antennas) * private_power / noise_power
+/// [`rsma_downlink::csit::gamma_hat`] (eps^2 ||p_k||^2 ||h_k||^2, eq 11) divided by sigma^2, so
+/// that Q_h weighs a dimensionless quantity (docs/model/system.md).
+pub fn csit_penalty(eps: f64, private: &[Complex64], h: &[Complex64], noise_power: f64) -> f64 {
+    let p2: f64 = private.iter().map(|c| c.norm_sqr()).sum();
+    rsma_downlink::csit::gamma_hat(eps, p2, h) / noise_power
 }
 
 /// The weight w_k(j) of the communication term of eq 31 that the platoon controller adds as
-/// w_k(j) ||z_k(j) - z_est_k(j)||^2: Q_h times the sensitivity of Gamma-hat_k(j) to the squared
-/// state gap at small eps, Q_h ||h_k||^2 ||p_k||^2 / (4 M sigma^2 ||z_max||^2).
-pub fn comm_weight(
-    q_h: f64,
-    channel_gain: f64,
-    private_power: f64,
-    antennas: usize,
-    noise_power: f64,
-    z_max: &State,
-) -> f64 {
+/// w_k(j) ||z_k(j) - z_est_k(j)||^2: Q_h times the derivative of [`csit_penalty`] with respect
+/// to the squared state gap (eq 12: eps^2 = gap^2 / (4 ||z_max||^2)),
+/// Q_h ||h_k||^2 ||p_k||^2 / (4 sigma^2 ||z_max||^2).
+pub fn comm_weight(q_h: f64, private: &[Complex64], h: &[Complex64], noise_power: f64, z_max: &State) -> f64 {
     let zn2: f64 = z_max.iter().map(|x| x * x).sum();
-    q_h * channel_gain * private_power / (4.0 * antennas as f64 * noise_power * zn2)
+    let p2: f64 = private.iter().map(|c| c.norm_sqr()).sum();
+    let h2: f64 = h.iter().map(|c| c.norm_sqr()).sum();
+    q_h * h2 * p2 / (4.0 * noise_power * zn2)
 }
 
 /// Distance and bearing from the LV to every follower at step j (eq 13's d_k(t); the bearing is
 /// the angle of the LV-to-FV vector relative to the LV's heading, used by the ULA model).
 pub fn geometry(traj: &Trajectory, j: usize) -> Vec<(f64, f64)> {
     let lv = traj.states[0][j];
-    (1..traj.vehicles())
+    (1..traj.num_vehicles())
         .map(|v| {
             let fv = traj.states[v][j];
             let (dx, dy) = (fv[0] - lv[0], fv[1] - lv[1]);
@@ -175,6 +127,10 @@ mod tests {
         }
     }
 
+    fn norm(v: &[f64]) -> f64 {
+        v.iter().map(|x| x * x).sum::<f64>().sqrt()
+    }
+
     #[test]
     fn constant_inputs_give_perfect_csit() {
         let traj = rollout(&[[0.0, 0.0]; 20]);
@@ -211,20 +167,27 @@ mod tests {
 
     #[test]
     fn eps_stays_below_one() {
-        let z_max = [1.0, 1.0, 1.0, 1.0];
-        assert!(csit_error(&[100.0, 0.0, 0.0, 0.0], &[0.0; 4], &z_max) < 1.0);
+        let traj = Trajectory {
+            dt: 0.05,
+            states: vec![vec![[0.0; 4]], vec![[100.0, 0.0, 0.0, 0.0]]],
+            inputs: vec![vec![[0.0; 2]], vec![[0.0; 2]]],
+        };
+        let eps = csit_errors(&traj, &[vec![[0.0; 4]], vec![[0.0; 4]]], &[1.0; 4]);
+        assert!(eps[0][0] < 1.0 && eps[0][0] >= EPS_CAP);
     }
 
     #[test]
-    fn penalty_and_weight_agree_at_small_eps() {
-        // The weight is the derivative of the penalty w.r.t. ||gap||^2 at eps -> 0.
+    fn penalty_and_weight_agree() {
+        // The weight is the derivative of the penalty with respect to ||gap||^2 (eq 12).
         let z_max = state_bound(19.0, 9.25, 100, 0.05);
-        let (g, p, m, s2) = (4e-4, 0.3, 4, 2e-14);
+        let h = vec![Complex64::new(1e-2, 0.0), Complex64::new(0.0, -1e-2)];
+        let p = vec![Complex64::new(0.3, 0.1), Complex64::new(-0.2, 0.0)];
+        let s2 = 2e-14;
         let gap2: f64 = 1e-6;
         let eps = gap2.sqrt() / (2.0 * norm(&z_max));
-        let pen = csit_penalty(eps, g, p, m, s2);
-        let w = comm_weight(1.0, g, p, m, s2, &z_max);
-        assert!(((pen / gap2) / w - 1.0).abs() < 1e-6);
+        let pen = csit_penalty(eps, &p, &h, s2);
+        let w = comm_weight(1.0, &p, &h, s2, &z_max);
+        assert!(((pen / gap2) / w - 1.0).abs() < 1e-12, "{pen} {w}");
     }
 
     #[test]

@@ -1,0 +1,421 @@
+//! One coupled run (`rsma-iov run`): for every scheme, BCD over the downlink and the platoon on
+//! the same scenario, channels and trajectories, with the blocks built from a [`Config`].
+//!
+//! The stand-alone platoon run (the BCD initialisation, no communication term) is the same for
+//! every scheme; it is solved once and shared, so the schemes start from the same trajectory.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+use rsma_downlink as dl;
+use rsma_platoon as pl;
+use serde::Serialize;
+
+use crate::bcd::{self, BcdIterate, BcdSettings, DownlinkBlock, DownlinkValue, PlatoonBlock, PlatoonValue};
+use crate::config::{ChannelName, Config, CsitMode, SchemeName, ScenarioName, Weather};
+use crate::coupling::{self, State};
+
+/// Errors of a coupled run, each saying which part failed.
+#[derive(Debug, thiserror::Error)]
+pub enum SystemError {
+    #[error("platoon: {0}")]
+    Platoon(#[from] pl::PlatoonError),
+    #[error("downlink: {0}")]
+    Downlink(#[from] dl::DownlinkError),
+    #[error(transparent)]
+    Bcd(#[from] bcd::BcdError),
+    #[error("{0}")]
+    Other(String),
+}
+
+/// The platoon scenario and controller settings of a configuration.
+pub fn platoon_setup(config: &Config) -> Result<(pl::Scenario, pl::Settings), SystemError> {
+    let name = match config.scenario.name {
+        ScenarioName::S1 => "s1",
+        ScenarioName::S2 => "s2",
+    };
+    let mut scenario = pl::Scenario::by_name(name, config.scenario.vehicles)?;
+    scenario = scenario.with_weather(match config.scenario.weather {
+        Weather::Dry => pl::Weather::Dry,
+        Weather::Rain => pl::Weather::Rain,
+    });
+    scenario.steps = config.scenario.steps;
+    Ok((scenario, pl::Settings::default()))
+}
+
+fn scheme_of(s: SchemeName) -> dl::Scheme {
+    match s {
+        SchemeName::Rsma => dl::Scheme::Rsma,
+        SchemeName::Mulp => dl::Scheme::Mulp,
+        SchemeName::Noma => dl::Scheme::Noma,
+    }
+}
+
+fn channel_model(config: &Config) -> dl::channel::ChannelModel {
+    let mu = config.downlink.path_loss_exponent;
+    match config.downlink.channel {
+        ChannelName::Paper => dl::channel::ChannelModel::Paper { mu },
+        ChannelName::UlaLos => dl::channel::ChannelModel::UlaLos { mu },
+        ChannelName::Rayleigh => dl::channel::ChannelModel::Rayleigh { mu },
+        ChannelName::Rician => dl::channel::ChannelModel::Rician {
+            mu,
+            k_factor: 10f64.powf(config.downlink.rician_k_db / 10.0),
+        },
+    }
+}
+
+/// The downlink block (sub-problem 20) for one scheme.
+pub struct DownlinkStage {
+    pub config: Config,
+    pub scheme: dl::Scheme,
+    pub settings: dl::SolverSettings,
+    pub model_bits: f64,
+    pub bicycle: pl::Bicycle,
+    pub z_max: State,
+}
+
+/// Everything the downlink block decided for one trajectory.
+#[derive(Debug, Clone)]
+pub struct DownlinkPlan {
+    pub latency: dl::latency::LatencySolution,
+    /// h_k(t) per slot, `[slot][follower]`.
+    pub channels: Vec<Vec<Vec<dl::Complex64>>>,
+    /// eps_k(t), `[follower][slot]`.
+    pub eps: Vec<Vec<f64>>,
+    /// d_k(t), `[follower][slot]`.
+    pub distances: Vec<Vec<f64>>,
+    /// Sum rate per slot (docs/model/system.md), bit/s; NaN for an infeasible slot.
+    pub sum_rate_bps: Vec<f64>,
+    pub infeasible_slots: usize,
+}
+
+impl DownlinkStage {
+    pub fn new(config: &Config, scheme: SchemeName, model_bits: f64, scenario: &pl::Scenario) -> Self {
+        let settings = dl::SolverSettings::builder().q_h(0.0).build();
+        let slots = config.scenario.steps;
+        let z_max = coupling::state_bound(scenario.bounds.velocity[1], scenario.road.edges().1, slots, scenario.dt);
+        DownlinkStage {
+            config: config.clone(),
+            scheme: scheme_of(scheme),
+            settings,
+            model_bits,
+            bicycle: pl::Bicycle::new(scenario.vehicle, scenario.dt, pl::YawModel::Standard),
+            z_max,
+        }
+    }
+
+    fn slot_problems(&self, traj: &pl::Trajectory) -> Result<(Vec<dl::SlotProblem>, Vec<Vec<f64>>, Vec<Vec<f64>>), SystemError> {
+        let d = &self.config.downlink;
+        let followers = traj.num_vehicles() - 1;
+        let eps: Vec<Vec<f64>> = match d.csit {
+            CsitMode::Perfect => vec![vec![0.0; traj.steps()]; followers],
+            CsitMode::Fixed => vec![vec![d.csit_error; traj.steps()]; followers],
+            CsitMode::Motion => {
+                let z_est = coupling::estimated_states(traj, |z, u| self.bicycle.step(z, u));
+                coupling::csit_errors(traj, &z_est, &self.z_max)
+            }
+        };
+        let model = channel_model(&self.config);
+        let mut distances = vec![Vec::with_capacity(traj.steps()); followers];
+        let mut problems = Vec::with_capacity(traj.steps());
+        for j in 0..traj.steps() {
+            let lv = traj.states[0][j];
+            let fvs: Vec<(f64, f64)> = (1..traj.num_vehicles()).map(|v| (traj.states[v][j][0], traj.states[v][j][1])).collect();
+            for (k, (dist, _)) in coupling::geometry(traj, j).into_iter().enumerate() {
+                distances[k].push(dist);
+            }
+            // Block fading: an independent draw per slot, reproducible from the run's seed.
+            let seed = self.config.seed.wrapping_mul(1_000_003).wrapping_add(j as u64);
+            let channels = dl::channel::channels_from_positions(
+                dl::channel::Pose {
+                    x: lv[0],
+                    y: lv[1],
+                    heading: lv[2],
+                },
+                &fvs,
+                d.antennas,
+                model,
+                seed,
+            )?;
+            let mut p = dl::SlotProblem::new(
+                self.scheme,
+                d.bandwidth_hz,
+                d.noise_psd_dbm_hz,
+                d.power_dbm,
+                channels,
+                vec![d.unicast_min_bps; followers],
+            );
+            p.csit_error = eps.iter().map(|e| e[j]).collect();
+            problems.push(p);
+        }
+        Ok((problems, eps, distances))
+    }
+}
+
+/// Private precoders actually transmitted in a slot (multicast solve before delivery, the
+/// minimum-power solve after it); `None` for an infeasible slot.
+fn slot_precoders(o: &dl::latency::SlotOutcome) -> Option<&dl::Precoders> {
+    o.solution
+        .as_ref()
+        .and_then(|s| s.precoders.as_ref())
+        .or_else(|| o.min_power.as_ref().and_then(|m| m.precoders.as_ref()))
+}
+
+fn slot_sum_rate(o: &dl::latency::SlotOutcome) -> f64 {
+    if !o.feasible {
+        return f64::NAN;
+    }
+    if let Some(m) = &o.min_power {
+        return m.private_bps.iter().sum();
+    }
+    match &o.solution {
+        Some(s) => match s.common_split_bps.as_ref() {
+            Some(split) => s.multicast_bps + split.iter().sum::<f64>() + s.private_bps.iter().sum::<f64>(),
+            // NOMA: every stream carries the model (C0) and its unicast message.
+            None => s.multicast_bps + s.private_bps.iter().map(|r| r - s.multicast_bps).sum::<f64>(),
+        },
+        None => f64::NAN,
+    }
+}
+
+impl DownlinkBlock for DownlinkStage {
+    type Plan = DownlinkPlan;
+    type Error = SystemError;
+
+    fn solve(&mut self, traj: &pl::Trajectory) -> Result<(DownlinkPlan, DownlinkValue), SystemError> {
+        let (problems, eps, distances) = self.slot_problems(traj)?;
+        let latency = dl::latency::solve_latency(&problems, self.model_bits, traj.dt, &self.settings)?;
+        let noise = problems.first().map_or(1.0, |p| p.noise_power_w());
+        let followers = traj.num_vehicles() - 1;
+        let mut weights = vec![vec![0.0; traj.steps() + 1]; traj.num_vehicles()];
+        let mut penalty = 0.0;
+        let mut infeasible_slots = 0;
+        for (j, o) in latency.slots.iter().enumerate() {
+            if !o.feasible {
+                infeasible_slots += 1;
+            }
+            let Some(pre) = slot_precoders(o) else { continue };
+            for k in 0..followers {
+                let h = &problems[j].channels[k];
+                let p = &pre.private[k];
+                penalty += coupling::csit_penalty(eps[k][j], p, h, noise);
+                weights[k + 1][j] = coupling::comm_weight(self.config.bcd.q_h, p, h, noise, &self.z_max);
+            }
+        }
+        let sum_rate_bps = latency.slots.iter().map(slot_sum_rate).collect();
+        let value = DownlinkValue {
+            latency_slots: latency.latency_slots,
+            csit_penalty: penalty,
+            comm_weights: weights,
+        };
+        let channels = problems.into_iter().map(|p| p.channels).collect();
+        Ok((
+            DownlinkPlan {
+                latency,
+                channels,
+                eps,
+                distances,
+                sum_rate_bps,
+                infeasible_slots,
+            },
+            value,
+        ))
+    }
+}
+
+/// The platoon block (sub-problem 21), with the stand-alone run cached.
+pub struct PlatoonStage {
+    pub scenario: pl::Scenario,
+    pub settings: pl::Settings,
+    pub standalone: Option<(pl::SimulationResult, PlatoonValue)>,
+}
+
+impl PlatoonStage {
+    pub fn simulate(&self, w: Option<&[Vec<f64>]>) -> Result<(pl::SimulationResult, PlatoonValue), SystemError> {
+        let res = pl::simulate(&self.scenario, &self.settings, w)?;
+        let value = PlatoonValue {
+            trajectory: res.trajectory.clone(),
+            control_cost: res.evaluation.closed_loop_cost,
+        };
+        Ok((res, value))
+    }
+}
+
+impl PlatoonBlock for PlatoonStage {
+    type Run = pl::SimulationResult;
+    type Error = SystemError;
+    fn solve(&mut self, w: Option<&[Vec<f64>]>) -> Result<(pl::SimulationResult, PlatoonValue), SystemError> {
+        match (w, &self.standalone) {
+            (None, Some(cached)) => Ok(cached.clone()),
+            _ => self.simulate(w),
+        }
+    }
+}
+
+/// The result of one scheme's BCD.
+#[derive(Debug, Clone)]
+pub struct SchemeResult {
+    pub scheme: SchemeName,
+    pub plan: DownlinkPlan,
+    pub platoon: pl::SimulationResult,
+    pub objective: f64,
+    pub log: Vec<BcdIterate>,
+    pub bcd_iterations: usize,
+    pub converged: bool,
+    pub wall_seconds: f64,
+}
+
+/// A whole coupled run: every configured scheme on the same scenario.
+#[derive(Debug, Clone)]
+pub struct CoupledRun {
+    pub config: Config,
+    pub model_bits: f64,
+    pub schemes: Vec<SchemeResult>,
+    /// The stand-alone platoon run shared by all schemes (BCD initialisation).
+    pub standalone: pl::SimulationResult,
+}
+
+/// Progress callbacks of a run (for a progress bar); all methods may be called from several
+/// threads.
+pub trait RunProgress: Sync {
+    fn message(&self, text: &str);
+}
+
+pub struct Quiet;
+impl RunProgress for Quiet {
+    fn message(&self, _: &str) {}
+}
+
+/// Runs the BCD for every scheme of the configuration.
+pub fn run_coupled(config: &Config, model_bits: f64, progress: &dyn RunProgress) -> Result<CoupledRun, SystemError> {
+    if !(model_bits.is_finite() && model_bits > 0.0) {
+        return Err(SystemError::Other(format!(
+            "model size {model_bits} bit must be > 0 (downlink.model_bits, 0 = the CNN's size)"
+        )));
+    }
+    let (scenario, settings) = platoon_setup(config)?;
+    progress.message("platoon: stand-alone NMPC run (BCD initialisation)");
+    let base = PlatoonStage {
+        scenario: scenario.clone(),
+        settings: settings.clone(),
+        standalone: None,
+    };
+    let standalone = base.simulate(None)?;
+    let bcd_settings = BcdSettings {
+        max_iterations: config.bcd.max_iterations,
+        tolerance: config.bcd.tolerance,
+        q_t: config.bcd.q_t,
+        q_h: config.bcd.q_h,
+        coupling: config.bcd.coupling,
+    };
+    let results: Vec<Result<SchemeResult, SystemError>> = config
+        .downlink
+        .schemes
+        .par_iter()
+        .map(|&scheme| {
+            let t0 = Instant::now();
+            let mut downlink = DownlinkStage::new(config, scheme, model_bits, &scenario);
+            let mut platoon = PlatoonStage {
+                scenario: scenario.clone(),
+                settings: settings.clone(),
+                standalone: Some(standalone.clone()),
+            };
+            let out = bcd::run_bcd(&mut downlink, &mut platoon, &bcd_settings, |it| {
+                progress.message(&format!(
+                    "{scheme}: BCD iteration {} objective {:.6e}{}",
+                    it.iteration,
+                    it.objective,
+                    if it.accepted { "" } else { " (rejected)" }
+                ))
+            })?;
+            Ok(SchemeResult {
+                scheme,
+                plan: out.plan,
+                platoon: out.run,
+                objective: out.objective,
+                log: out.log,
+                bcd_iterations: out.iterations,
+                converged: out.converged,
+                wall_seconds: t0.elapsed().as_secs_f64(),
+            })
+        })
+        .collect();
+    let schemes = results.into_iter().collect::<Result<Vec<_>, _>>()?;
+    Ok(CoupledRun {
+        config: config.clone(),
+        model_bits,
+        schemes,
+        standalone: standalone.0,
+    })
+}
+
+/// The `summary.json` of `rsma-iov run` (exact format: other tools read it).
+#[derive(Debug, Clone, Serialize)]
+pub struct Summary {
+    pub schemes: std::collections::BTreeMap<String, SchemeSummary>,
+    pub config: Config,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct MeanVarJson {
+    pub mean: f64,
+    pub var: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct SchemeSummary {
+    pub feel_latency_s: Option<f64>,
+    pub bcd_iterations: usize,
+    /// F of (19a); null when the model is never delivered within T.
+    pub objective: Option<f64>,
+    /// Per slot; null for an infeasible slot.
+    pub sum_rate_bps: Vec<Option<f64>>,
+    pub motion_stats: std::collections::BTreeMap<String, MeanVarJson>,
+    pub min_vehicle_distance_m: f64,
+    pub feel_final_test_acc: Option<f64>,
+    pub wall_seconds: f64,
+    // Beyond the required fields: what a reader needs to trust the numbers.
+    pub latency_slots: Option<usize>,
+    pub infeasible_slots: usize,
+    pub failed_nmpc_steps: usize,
+    pub bcd_converged: bool,
+    pub model_bits: f64,
+}
+
+fn finite(x: f64) -> Option<f64> {
+    x.is_finite().then_some(x)
+}
+
+impl SchemeResult {
+    pub fn summary(&self, model_bits: f64, feel_final_test_acc: Option<f64>) -> SchemeSummary {
+        let m = &self.platoon.evaluation.motion;
+        let mv = |x: &pl::stats::MeanVar| MeanVarJson {
+            mean: x.mean,
+            var: x.variance,
+        };
+        let motion_stats = [
+            ("heading", mv(&m.heading)),
+            ("velocity", mv(&m.velocity)),
+            ("acceleration", mv(&m.acceleration)),
+            ("steering", mv(&m.steering)),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+        SchemeSummary {
+            feel_latency_s: self.plan.latency.latency_s,
+            bcd_iterations: self.bcd_iterations,
+            objective: finite(self.objective),
+            sum_rate_bps: self.plan.sum_rate_bps.iter().map(|&r| finite(r)).collect(),
+            motion_stats,
+            min_vehicle_distance_m: self.platoon.evaluation.min_vehicle_distance_m,
+            feel_final_test_acc,
+            wall_seconds: self.wall_seconds,
+            latency_slots: self.plan.latency.latency_slots,
+            infeasible_slots: self.plan.infeasible_slots,
+            failed_nmpc_steps: self.platoon.failed_steps,
+            bcd_converged: self.converged,
+            model_bits,
+        }
+    }
+}
