@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::{Args, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
+use rsma_system::run::RunProgress;
 use rsma_system::sweep::{self, Point, Shard, SweepProgress, SweepSpec};
 use rsma_system::Config;
 
@@ -67,13 +68,42 @@ pub fn load_config(path: Option<&Path>) -> anyhow::Result<Config> {
     }
 }
 
+struct Messages(ProgressBar);
+
+impl RunProgress for Messages {
+    fn message(&self, text: &str) {
+        self.0.set_message(text.to_string());
+        self.0.println(text);
+    }
+}
+
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let config = load_config(args.config.as_deref())?;
-    anyhow::bail!(
-        "`run` is not wired to the solvers yet (config {:?} is valid; output would go to {})",
-        config.scenario.name,
-        args.out.display()
-    )
+    let pb = ProgressBar::new_spinner();
+    pb.enable_steady_tick(std::time::Duration::from_millis(200));
+    let progress = Messages(pb.clone());
+    let model_bits = rsma_system::model_bits(&config);
+    let run = rsma_system::run::run_coupled(&config, model_bits, &progress)?;
+    let feel = None;
+    let files = rsma_system::output::write_run(&run, feel, &args.out)?;
+    pb.finish_and_clear();
+    for s in &run.schemes {
+        println!(
+            "{:>5}: FEEL latency {}, objective {}, BCD iterations {}, infeasible slots {}, failed NMPC steps {}, {:.1} s",
+            s.scheme.as_str(),
+            s.plan
+                .latency
+                .latency_s
+                .map_or("not delivered within T".to_string(), |l| format!("{l:.3} s")),
+            if s.objective.is_finite() { format!("{:.6e}", s.objective) } else { "inf".into() },
+            s.bcd_iterations,
+            s.plan.infeasible_slots,
+            s.platoon.failed_steps,
+            s.wall_seconds
+        );
+    }
+    println!("wrote {} files to {}", files.len(), args.out.display());
+    Ok(())
 }
 
 pub fn reproduce(args: ReproduceArgs) -> anyhow::Result<()> {

@@ -59,7 +59,14 @@ pub fn csit_errors(traj: &Trajectory, z_est: &[Vec<State>], z_max: &State) -> Ve
     (1..traj.num_vehicles())
         .map(|v| {
             (0..traj.steps())
-                .map(|j| rsma_downlink::csit::motion_epsilon(&traj.states[v][j], &z_est[v][j], z_max, EPS_CAP))
+                .map(|j| {
+                    rsma_downlink::csit::motion_epsilon(
+                        &traj.states[v][j],
+                        &z_est[v][j],
+                        z_max,
+                        EPS_CAP,
+                    )
+                })
                 .collect()
         })
         .collect()
@@ -77,7 +84,13 @@ pub fn csit_penalty(eps: f64, private: &[Complex64], h: &[Complex64], noise_powe
 /// w_k(j) ||z_k(j) - z_est_k(j)||^2: Q_h times the derivative of [`csit_penalty`] with respect
 /// to the squared state gap (eq 12: eps^2 = gap^2 / (4 ||z_max||^2)),
 /// Q_h ||h_k||^2 ||p_k||^2 / (4 sigma^2 ||z_max||^2).
-pub fn comm_weight(q_h: f64, private: &[Complex64], h: &[Complex64], noise_power: f64, z_max: &State) -> f64 {
+pub fn comm_weight(
+    q_h: f64,
+    private: &[Complex64],
+    h: &[Complex64],
+    noise_power: f64,
+    z_max: &State,
+) -> f64 {
     let zn2: f64 = z_max.iter().map(|x| x * x).sum();
     let p2: f64 = private.iter().map(|c| c.norm_sqr()).sum();
     let h2: f64 = h.iter().map(|c| c.norm_sqr()).sum();

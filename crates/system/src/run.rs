@@ -11,8 +11,10 @@ use rsma_downlink as dl;
 use rsma_platoon as pl;
 use serde::Serialize;
 
-use crate::bcd::{self, BcdIterate, BcdSettings, DownlinkBlock, DownlinkValue, PlatoonBlock, PlatoonValue};
-use crate::config::{ChannelName, Config, CsitMode, SchemeName, ScenarioName, Weather};
+use crate::bcd::{
+    self, BcdIterate, BcdSettings, DownlinkBlock, DownlinkValue, PlatoonBlock, PlatoonValue,
+};
+use crate::config::{ChannelName, Config, CsitMode, ScenarioName, SchemeName, Weather};
 use crate::coupling::{self, State};
 
 /// Errors of a coupled run, each saying which part failed.
@@ -90,10 +92,20 @@ pub struct DownlinkPlan {
 }
 
 impl DownlinkStage {
-    pub fn new(config: &Config, scheme: SchemeName, model_bits: f64, scenario: &pl::Scenario) -> Self {
+    pub fn new(
+        config: &Config,
+        scheme: SchemeName,
+        model_bits: f64,
+        scenario: &pl::Scenario,
+    ) -> Self {
         let settings = dl::SolverSettings::builder().q_h(0.0).build();
         let slots = config.scenario.steps;
-        let z_max = coupling::state_bound(scenario.bounds.velocity[1], scenario.road.edges().1, slots, scenario.dt);
+        let z_max = coupling::state_bound(
+            scenario.bounds.velocity[1],
+            scenario.road.edges().1,
+            slots,
+            scenario.dt,
+        );
         DownlinkStage {
             config: config.clone(),
             scheme: scheme_of(scheme),
@@ -104,7 +116,10 @@ impl DownlinkStage {
         }
     }
 
-    fn slot_problems(&self, traj: &pl::Trajectory) -> Result<(Vec<dl::SlotProblem>, Vec<Vec<f64>>, Vec<Vec<f64>>), SystemError> {
+    fn slot_problems(
+        &self,
+        traj: &pl::Trajectory,
+    ) -> Result<(Vec<dl::SlotProblem>, Vec<Vec<f64>>, Vec<Vec<f64>>), SystemError> {
         let d = &self.config.downlink;
         let followers = traj.num_vehicles() - 1;
         let eps: Vec<Vec<f64>> = match d.csit {
@@ -120,12 +135,18 @@ impl DownlinkStage {
         let mut problems = Vec::with_capacity(traj.steps());
         for j in 0..traj.steps() {
             let lv = traj.states[0][j];
-            let fvs: Vec<(f64, f64)> = (1..traj.num_vehicles()).map(|v| (traj.states[v][j][0], traj.states[v][j][1])).collect();
+            let fvs: Vec<(f64, f64)> = (1..traj.num_vehicles())
+                .map(|v| (traj.states[v][j][0], traj.states[v][j][1]))
+                .collect();
             for (k, (dist, _)) in coupling::geometry(traj, j).into_iter().enumerate() {
                 distances[k].push(dist);
             }
             // Block fading: an independent draw per slot, reproducible from the run's seed.
-            let seed = self.config.seed.wrapping_mul(1_000_003).wrapping_add(j as u64);
+            let seed = self
+                .config
+                .seed
+                .wrapping_mul(1_000_003)
+                .wrapping_add(j as u64);
             let channels = dl::channel::channels_from_positions(
                 dl::channel::Pose {
                     x: lv[0],
@@ -170,9 +191,17 @@ fn slot_sum_rate(o: &dl::latency::SlotOutcome) -> f64 {
     }
     match &o.solution {
         Some(s) => match s.common_split_bps.as_ref() {
-            Some(split) => s.multicast_bps + split.iter().sum::<f64>() + s.private_bps.iter().sum::<f64>(),
+            Some(split) => {
+                s.multicast_bps + split.iter().sum::<f64>() + s.private_bps.iter().sum::<f64>()
+            }
             // NOMA: every stream carries the model (C0) and its unicast message.
-            None => s.multicast_bps + s.private_bps.iter().map(|r| r - s.multicast_bps).sum::<f64>(),
+            None => {
+                s.multicast_bps
+                    + s.private_bps
+                        .iter()
+                        .map(|r| r - s.multicast_bps)
+                        .sum::<f64>()
+            }
         },
         None => f64::NAN,
     }
@@ -182,9 +211,13 @@ impl DownlinkBlock for DownlinkStage {
     type Plan = DownlinkPlan;
     type Error = SystemError;
 
-    fn solve(&mut self, traj: &pl::Trajectory) -> Result<(DownlinkPlan, DownlinkValue), SystemError> {
+    fn solve(
+        &mut self,
+        traj: &pl::Trajectory,
+    ) -> Result<(DownlinkPlan, DownlinkValue), SystemError> {
         let (problems, eps, distances) = self.slot_problems(traj)?;
-        let latency = dl::latency::solve_latency(&problems, self.model_bits, traj.dt, &self.settings)?;
+        let latency =
+            dl::latency::solve_latency(&problems, self.model_bits, traj.dt, &self.settings)?;
         let noise = problems.first().map_or(1.0, |p| p.noise_power_w());
         let followers = traj.num_vehicles() - 1;
         let mut weights = vec![vec![0.0; traj.steps() + 1]; traj.num_vehicles()];
@@ -194,12 +227,15 @@ impl DownlinkBlock for DownlinkStage {
             if !o.feasible {
                 infeasible_slots += 1;
             }
-            let Some(pre) = slot_precoders(o) else { continue };
+            let Some(pre) = slot_precoders(o) else {
+                continue;
+            };
             for k in 0..followers {
                 let h = &problems[j].channels[k];
                 let p = &pre.private[k];
                 penalty += coupling::csit_penalty(eps[k][j], p, h, noise);
-                weights[k + 1][j] = coupling::comm_weight(self.config.bcd.q_h, p, h, noise, &self.z_max);
+                weights[k + 1][j] =
+                    coupling::comm_weight(self.config.bcd.q_h, p, h, noise, &self.z_max);
             }
         }
         let sum_rate_bps = latency.slots.iter().map(slot_sum_rate).collect();
@@ -231,7 +267,10 @@ pub struct PlatoonStage {
 }
 
 impl PlatoonStage {
-    pub fn simulate(&self, w: Option<&[Vec<f64>]>) -> Result<(pl::SimulationResult, PlatoonValue), SystemError> {
+    pub fn simulate(
+        &self,
+        w: Option<&[Vec<f64>]>,
+    ) -> Result<(pl::SimulationResult, PlatoonValue), SystemError> {
         let res = pl::simulate(&self.scenario, &self.settings, w)?;
         let value = PlatoonValue {
             trajectory: res.trajectory.clone(),
@@ -244,7 +283,10 @@ impl PlatoonStage {
 impl PlatoonBlock for PlatoonStage {
     type Run = pl::SimulationResult;
     type Error = SystemError;
-    fn solve(&mut self, w: Option<&[Vec<f64>]>) -> Result<(pl::SimulationResult, PlatoonValue), SystemError> {
+    fn solve(
+        &mut self,
+        w: Option<&[Vec<f64>]>,
+    ) -> Result<(pl::SimulationResult, PlatoonValue), SystemError> {
         match (w, &self.standalone) {
             (None, Some(cached)) => Ok(cached.clone()),
             _ => self.simulate(w),
@@ -287,7 +329,11 @@ impl RunProgress for Quiet {
 }
 
 /// Runs the BCD for every scheme of the configuration.
-pub fn run_coupled(config: &Config, model_bits: f64, progress: &dyn RunProgress) -> Result<CoupledRun, SystemError> {
+pub fn run_coupled(
+    config: &Config,
+    model_bits: f64,
+    progress: &dyn RunProgress,
+) -> Result<CoupledRun, SystemError> {
     if !(model_bits.is_finite() && model_bits > 0.0) {
         return Err(SystemError::Other(format!(
             "model size {model_bits} bit must be > 0 (downlink.model_bits, 0 = the CNN's size)"

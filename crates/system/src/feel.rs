@@ -1,0 +1,134 @@
+//! FEEL on top of the downlink (paper Fig 4): accuracy and loss against rounds and against
+//! wall-clock time per scheme.
+//!
+//! A round takes the scheme's downlink latency of the model plus the local computation and
+//! uplink times. The model is delivered losslessly, so with the same seed the curve against
+//! rounds is the same for every scheme and only the time axis differs: we train once and map
+//! each scheme's round time onto it (docs/model/system.md).
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use rsma_plot::{LineChart, Series};
+use serde::{Deserialize, Serialize};
+
+use crate::config::SchemeName;
+
+/// Metrics after one round (the columns of `metrics.csv` of `rsma-iov feel train`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RoundMetrics {
+    pub round: usize,
+    pub train_loss: f64,
+    pub val_loss: f64,
+    pub val_acc: f64,
+    pub test_loss: f64,
+    pub test_acc: f64,
+}
+
+/// The learning curve and each scheme's time per round.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FeelCurves {
+    pub rounds: Vec<RoundMetrics>,
+    /// Seconds per round per scheme; `None` when the scheme never delivers the model within T.
+    pub round_time_s: BTreeMap<SchemeName, Option<f64>>,
+    /// Downlink latency per scheme (s), the part of the round time the schemes differ in.
+    pub downlink_latency_s: BTreeMap<SchemeName, Option<f64>>,
+}
+
+/// Round time = downlink latency + local computation + uplink; `None` if never delivered.
+pub fn round_time(latency_s: Option<f64>, local_compute_s: f64, uplink_s: f64) -> Option<f64> {
+    latency_s.map(|l| l + local_compute_s + uplink_s)
+}
+
+impl FeelCurves {
+    pub fn final_test_acc(&self) -> Option<f64> {
+        self.rounds.last().map(|r| r.test_acc)
+    }
+
+    /// Wall-clock time at the end of round `round` (1-based) for a scheme.
+    pub fn time_at(&self, scheme: SchemeName, round: usize) -> Option<f64> {
+        self.round_time_s
+            .get(&scheme)
+            .copied()
+            .flatten()
+            .map(|t| t * round as f64)
+    }
+
+    pub fn csv(&self) -> String {
+        let mut s =
+            String::from("scheme,round,time_s,train_loss,val_loss,val_acc,test_loss,test_acc\n");
+        for (&scheme, _) in &self.round_time_s {
+            for r in &self.rounds {
+                let t = self
+                    .time_at(scheme, r.round)
+                    .map_or(String::new(), |t| t.to_string());
+                let _ = writeln!(
+                    s,
+                    "{},{},{},{},{},{},{},{}",
+                    scheme,
+                    r.round,
+                    t,
+                    r.train_loss,
+                    r.val_loss,
+                    r.val_acc,
+                    r.test_loss,
+                    r.test_acc
+                );
+            }
+        }
+        s
+    }
+
+    /// Accuracy and loss against time per scheme (Fig 4a, 4b).
+    pub fn figures(&self, out: &Path) -> Result<Vec<PathBuf>, rsma_plot::PlotError> {
+        let mut acc = LineChart::new("FEEL test accuracy", "time [s]", "test accuracy");
+        let mut loss = LineChart::new("FEEL test loss", "time [s]", "test loss");
+        for (&scheme, _) in &self.round_time_s {
+            let pts = |f: fn(&RoundMetrics) -> f64| -> Vec<(f64, f64)> {
+                self.rounds
+                    .iter()
+                    .filter_map(|r| self.time_at(scheme, r.round).map(|t| (t, f(r))))
+                    .collect()
+            };
+            acc = acc.series(Series::new(scheme.label(), pts(|r| r.test_acc)));
+            loss = loss.series(Series::new(scheme.label(), pts(|r| r.test_loss)));
+        }
+        let mut files = acc.save(&out.join("feel_accuracy"))?;
+        files.extend(loss.save(&out.join("feel_loss"))?);
+        Ok(files)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_axis_scales_with_the_round_time_and_skips_undelivered_schemes() {
+        let rounds = (1..=3)
+            .map(|round| RoundMetrics {
+                round,
+                train_loss: 1.0 / round as f64,
+                val_loss: 1.0,
+                val_acc: 0.5,
+                test_loss: 1.0,
+                test_acc: 0.1 * round as f64,
+            })
+            .collect();
+        let mut rt = BTreeMap::new();
+        rt.insert(SchemeName::Rsma, round_time(Some(0.35), 0.05, 0.1));
+        rt.insert(SchemeName::Noma, round_time(None, 0.05, 0.1));
+        let c = FeelCurves {
+            rounds,
+            round_time_s: rt,
+            downlink_latency_s: BTreeMap::new(),
+        };
+        assert!((c.time_at(SchemeName::Rsma, 3).unwrap() - 1.5).abs() < 1e-12);
+        assert_eq!(c.time_at(SchemeName::Noma, 1), None);
+        let csv = c.csv();
+        assert_eq!(csv.lines().count(), 7);
+        assert!(csv.contains("noma,2,,"));
+        assert_eq!(c.final_test_acc(), Some(0.30000000000000004));
+    }
+}
