@@ -772,14 +772,19 @@ pub(crate) fn run_joint(
             new_pts.push(qn);
             off += d.q.len();
         }
-        let (c0n, okn) = eval(&new_pts);
-        let vn = total(&c0n);
-        if !okn || vn < value - 1e-9 * value.abs().max(1.0) {
-            break;
+        // accept block by block: a block whose step breaks a demand or lowers its C0
+        // (solver tolerance) keeps its point, as the per-slot SCA would stop there
+        let mut any = false;
+        for (bi, ((st, np), qn)) in blocks.iter().zip(new_pts).enumerate() {
+            let (c0n, okn) = point_objective(st, np, &qn, margin);
+            if okn && c0n >= c0s[bi] - 1e-9 * c0s[bi].abs().max(1.0) {
+                pts[bi] = qn;
+                c0s[bi] = c0n;
+                any = true;
+            }
         }
-        let done = (vn - value).abs() <= settings.tolerance * vn.abs().max(1.0);
-        pts = new_pts;
-        c0s = c0n;
+        let vn = total(&c0s);
+        let done = !any || (vn - value).abs() <= settings.tolerance * vn.abs().max(1.0);
         value = vn;
         if done {
             break;
