@@ -8,7 +8,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let k: usize = a.get(2).map_or(Ok(4), |s| s.parse())?;
     let backend = a.get(3).map_or("ipopt", |s| s.as_str()).parse()?;
     let weather = a.get(4).map_or("dry", |s| s.as_str()).parse()?;
-    let horizon: usize = a.get(5).map_or(Ok(10), |s| s.parse())?;
+    let horizon: usize = a.get(5).map_or(Ok(20), |s| s.parse())?;
     let scenario = Scenario::by_name(name, k)?.with_weather(weather);
     let mut settings = Settings::builder()
         .backend(backend)
@@ -25,6 +25,21 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     if let Ok(v) = std::env::var("IPOPT_MU") {
         settings.ipopt.mu_init = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("OPEN_PEN") {
+        settings.open.initial_penalty = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("OPEN_INNER") {
+        settings.open.max_inner_iterations = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("OPEN_OUTER") {
+        settings.open.max_outer_iterations = v.parse()?;
+    }
+    if let Ok(v) = std::env::var("OPEN_CAP") {
+        settings.open.max_duration_s = Some(v.parse()?);
+    }
+    if let Ok(v) = std::env::var("OPEN_MEM") {
+        settings.open.lbfgs_memory = v.parse()?;
     }
     if let Ok(v) = std::env::var("PRUNE") {
         settings.prune = v == "1";

@@ -68,8 +68,11 @@ pub struct OpenOptions {
     pub max_inner_iterations: usize,
     pub lbfgs_memory: usize,
     pub initial_penalty: f64,
-    /// Wall-clock limit per solve (s).
-    pub max_duration_s: f64,
+    /// Wall-clock limit per solve (s): a real-time controller must answer within the sample
+    /// time dt = 0.05 s, so the default is 0.04 s; the best iterate is then accepted only if
+    /// (nearly) feasible, else the fallback applies. `None` makes runs bitwise reproducible
+    /// (results no longer depend on machine load) at the price of unbounded worst steps.
+    pub max_duration_s: Option<f64>,
     /// The solver works on `steer_scale * delta` instead of delta: PANOC is first order, and
     /// the cost is far more curved in steering than in acceleration (Q_y = 100 acting through
     /// the lateral motion); 10 was measured best (docs/design/platoon.md).
@@ -85,7 +88,7 @@ impl Default for OpenOptions {
             max_inner_iterations: 500,
             lbfgs_memory: 10,
             initial_penalty: 100.0,
-            max_duration_s: 0.04,
+            max_duration_s: Some(0.04),
             steer_scale: 10.0,
         }
     }
@@ -118,7 +121,7 @@ pub struct Settings {
 impl Default for Settings {
     fn default() -> Self {
         Self {
-            horizon: 10,
+            horizon: 20,
             q_z: [1.0, 100.0, 1.0, 0.1],
             q_u: [1.0, 1.0],
             q_du: [1.0, 1.0],
@@ -222,6 +225,13 @@ impl SettingsBuilder {
     }
     pub fn open(mut self, o: OpenOptions) -> Self {
         self.s.open = o;
+        self
+    }
+    /// Remove every wall-clock limit (OpEn `max_duration_s`; IPOPT keeps `max_cpu_time`
+    /// only as a hang guard of 60 s): results then depend only on the inputs.
+    pub fn reproducible(mut self) -> Self {
+        self.s.open.max_duration_s = None;
+        self.s.ipopt.max_cpu_time = 60.0;
         self
     }
     pub fn build(self) -> Result<Settings> {

@@ -235,8 +235,10 @@ impl NlpSolver for OpenSolver {
             .with_epsilon_tolerance(o.tol)
             .with_max_outer_iterations(o.max_outer_iterations)
             .with_max_inner_iterations(o.max_inner_iterations)
-            .with_initial_penalty(o.initial_penalty)
-            .with_max_duration(std::time::Duration::from_secs_f64(o.max_duration_s));
+            .with_initial_penalty(o.initial_penalty);
+        if let Some(limit) = o.max_duration_s {
+            opt = opt.with_max_duration(std::time::Duration::from_secs_f64(limit));
+        }
         let res = opt.solve(&mut w);
         red.expand(&w);
         let x = red.x.borrow().clone();
