@@ -166,6 +166,7 @@ fn bad_input_gives_a_clear_error_and_non_zero_exit() {
     let mut scen: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(first.join("scenario.json")).unwrap())
             .unwrap();
+    scen["steps"] = serde_json::json!(100);
     scen["obstacles"] = serde_json::json!([{"polygon": [[60.0, -1.85], [100.0, -1.85], [100.0, 9.25], [60.0, 9.25]]}]);
     let file = first.join("blocked.json");
     std::fs::write(&file, serde_json::to_string(&scen).unwrap()).unwrap();
