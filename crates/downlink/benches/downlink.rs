@@ -69,26 +69,7 @@ fn slot(c: &mut Criterion) {
         }
     }
     g.finish();
-    let mut g = c.benchmark_group("slot_k9_m16");
-    g.sample_size(10)
-        .measurement_time(Duration::from_secs(10))
-        .warm_up_time(Duration::from_secs(1));
-    let s = SolverSettings::builder().threads(2).build();
-    for scheme in [Scheme::Rsma, Scheme::Mulp] {
-        let p = case(
-            9,
-            16,
-            scheme,
-            ChannelModel::Rician {
-                mu: 2.0,
-                k_factor: 5.0,
-            },
-            0.0,
-            2e6,
-        );
-        g.bench_function(scheme.name(), |b| b.iter(|| solve_slot(&p, &s).unwrap()));
-    }
-    g.finish();
+    // K = 9, M = 16 takes seconds per solve: timed once by examples/large_case.rs
 }
 
 fn latency(c: &mut Criterion) {

@@ -27,6 +27,10 @@ pub struct LatencyOptions {
     pub warm_cold_starts: usize,
     /// Worker threads (0 = rayon's pool size).
     pub threads: usize,
+    /// RS only: also run the MU-LP pre-solve in warm-started slots (the first slot of each
+    /// run always has it). Off by default: the neighbour's RS solution is a better start and
+    /// the pre-solve roughly doubles the cost of a slot.
+    pub warm_rs_from_mulp: bool,
 }
 
 impl Default for LatencyOptions {
@@ -35,6 +39,7 @@ impl Default for LatencyOptions {
             post_delivery_min_power: true,
             warm_cold_starts: 1,
             threads: 0,
+            warm_rs_from_mulp: false,
         }
     }
 }
@@ -119,6 +124,7 @@ pub fn solve_latency_with(
     };
     let warm_settings = SolverSettings {
         starts: opts.warm_cold_starts.max(1),
+        rs_from_mulp: settings.rs_from_mulp && opts.warm_rs_from_mulp,
         ..per_slot.clone()
     };
     let t_total = slots.len();

@@ -515,9 +515,14 @@ pub(crate) fn run(
     start: Vec<Vec<C>>,
     penalty: &[f64],
     settings: &SolverSettings,
+    cache: &mut Option<DefaultSolver<f64>>,
 ) -> Result<ScaRun, DownlinkError> {
-    run_inner(st, np, start, penalty, settings, false)
+    run_inner(st, np, start, penalty, settings, false, cache)
 }
+
+/// A Clarabel solver kept between SCA runs of one structure (same sparsity pattern): later
+/// starts skip the setup (equilibration, symbolic factorisation).
+pub(crate) type SolverCache = Option<DefaultSolver<f64>>;
 
 fn run_inner(
     st: &Structure,
@@ -526,6 +531,7 @@ fn run_inner(
     penalty: &[f64],
     settings: &SolverSettings,
     stop_at_feasible: bool,
+    solver: &mut Option<DefaultSolver<f64>>,
 ) -> Result<ScaRun, DownlinkError> {
     let margin = settings.demand_margin;
     let mut q = start;
@@ -548,8 +554,6 @@ fn run_inner(
         f64::NEG_INFINITY
     };
     let mut log = Vec::new();
-    let mut solver: Option<DefaultSolver<f64>> = None;
-    let mut solver_phase = phase;
     let mut iterations = 0;
     let mut failure = None;
     for it in 0..settings.max_sca_iterations {
@@ -566,10 +570,8 @@ fn run_inner(
                 conic_settings(settings),
             )
             .map_err(|e| DownlinkError::Solver(e.to_string()))?;
-            solver = Some(s);
-            solver_phase = phase;
+            *solver = Some(s);
         } else if let Some(s) = solver.as_mut() {
-            let _ = solver_phase;
             s.update_q(&data.q)
                 .and_then(|_| s.update_A(&data.a))
                 .and_then(|_| s.update_b(&data.b))
@@ -673,7 +675,7 @@ pub(crate) fn feasible_point(
         return Ok(Some(start));
     }
     let zero = vec![0.0; st.k];
-    let r = run_inner(st, np, start, &zero, settings, true)?;
+    let r = run_inner(st, np, start, &zero, settings, true, &mut None)?;
     Ok(r.feasible.then_some(r.q))
 }
 

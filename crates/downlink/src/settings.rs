@@ -39,7 +39,7 @@ impl Default for SolverSettings {
         SolverSettings {
             max_sca_iterations: 60,
             tolerance: 1e-5,
-            starts: 3,
+            starts: 2,
             rs_from_mulp: true,
             q_h: 0.0,
             threads: 1,

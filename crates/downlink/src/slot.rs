@@ -192,12 +192,16 @@ fn multi_start(
         list.push(starts::build(np, &r));
     }
     let runs: Vec<Result<ScaRun, DownlinkError>> = if settings.threads == 1 || list.len() == 1 {
+        let mut cache: sca::SolverCache = None;
         list.into_iter()
-            .map(|q| sca::run(&st, np, q, penalty, settings))
+            .map(|q| sca::run(&st, np, q, penalty, settings, &mut cache))
             .collect()
     } else {
         list.into_par_iter()
-            .map(|q| sca::run(&st, np, q, penalty, settings))
+            .map_init(
+                || None,
+                |cache, q| sca::run(&st, np, q, penalty, settings, cache),
+            )
             .collect()
     };
     let runs: Vec<ScaRun> = runs.into_iter().collect::<Result<_, _>>()?;
