@@ -192,9 +192,11 @@ fn multi_start(
         list.push(starts::build(np, &r));
     }
     let runs: Vec<Result<ScaRun, DownlinkError>> = if settings.threads == 1 || list.len() == 1 {
-        let mut cache: sca::SolverCache = None;
+        // a fresh solver per start (re-used across its SCA iterations): sharing one across
+        // starts would make the equilibration, hence the last digits, depend on the start
+        // order and on the thread count
         list.into_iter()
-            .map(|q| sca::run(&st, np, q, penalty, settings, &mut cache))
+            .map(|q| sca::run(&st, np, q, penalty, settings, &mut None))
             .collect()
     } else {
         list.into_par_iter()

@@ -473,3 +473,21 @@ fn decomposed_latency_equals_joint_solve() {
     .unwrap();
     assert_eq!(dec.latency_slots, None);
 }
+
+#[test]
+fn results_do_not_depend_on_threads() {
+    let h = platoon(
+        ChannelModel::Rician {
+            mu: 2.0,
+            k_factor: 3.0,
+        },
+        4,
+    );
+    for scheme in [Scheme::Rsma, Scheme::Noma] {
+        let p = SlotProblem::new(scheme, B, N0, P, h.clone(), vec![2e6; 4]);
+        let a = solve_slot(&p, &SolverSettings::builder().threads(1).build()).unwrap();
+        let b = solve_slot(&p, &SolverSettings::builder().threads(2).build()).unwrap();
+        assert_eq!(a.multicast_bps, b.multicast_bps);
+        assert_eq!(a.precoders, b.precoders);
+    }
+}
