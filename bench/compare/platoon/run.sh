@@ -10,15 +10,17 @@ if [ ! -x "$VENV/bin/python" ] || ! "$VENV/bin/python" -c "import casadi, numpy"
   python3 -m venv "$VENV"
   "$VENV/bin/pip" install -q casadi numpy
 fi
-cargo build --release -q -p rsma-iov
+# The example writes the same files as `rsma-iov platoon simulate` and builds only rsma-platoon.
+cargo build --release -q -p rsma-platoon --example closed_loop
 OUT=out/compare/platoon
 mkdir -p "$OUT"
 : > "$OUT/results.jsonl"
-for k in "${@:-4 8}"; do
+ks=("$@")
+[ ${#ks[@]} -eq 0 ] && ks=(4 8)
+for k in "${ks[@]}"; do
   for s in s1 s2; do
     for solver in open ipopt; do
-      target/release/rsma-iov platoon simulate --scenario "$s" --vehicles "$k" --solver "$solver" \
-        --no-plots --out "$OUT/${s}_k${k}_${solver}" 2>/dev/null || true
+      target/release/examples/closed_loop "$s" "$k" "$solver" dry 20 "$OUT/${s}_k${k}_${solver}"
     done
     # CasADi runs right after the Rust runs of the same case, so load conditions match.
     "$VENV/bin/python" bench/compare/platoon/compare.py --rust-out "$OUT/${s}_k${k}_open" \

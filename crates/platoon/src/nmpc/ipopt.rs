@@ -292,19 +292,6 @@ impl NlpSolver for IpoptSolver {
                 AddIpoptNumOption(p, cstr("warm_start_bound_push").as_ptr(), 1e-6);
                 AddIpoptNumOption(p, cstr("warm_start_mult_bound_push").as_ptr(), 1e-6);
             }
-            if let Ok(extra) = std::env::var("RSMA_IPOPT_EXTRA") {
-                for kv in extra.split(',').filter(|s| !s.is_empty()) {
-                    if let Some((k, v)) = kv.split_once('=') {
-                        if let Ok(i) = v.parse::<i32>() {
-                            AddIpoptIntOption(p, cstr(k).as_ptr(), i);
-                        } else if let Ok(f) = v.parse::<f64>() {
-                            AddIpoptNumOption(p, cstr(k).as_ptr(), f);
-                        } else {
-                            s(k, v);
-                        }
-                    }
-                }
-            }
             SetIntermediateCallback(p, intermediate);
         }
         let mut x = warm.x.clone();
