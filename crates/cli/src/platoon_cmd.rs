@@ -39,6 +39,10 @@ pub struct SimulateArgs {
     /// NMPC horizon zeta (steps).
     #[arg(long)]
     horizon: Option<usize>,
+    /// Drop the real-time limit of 40 ms per solve: results then depend only on the inputs
+    /// (bitwise reproducible), worst steps are unbounded.
+    #[arg(long)]
+    no_time_limit: bool,
     /// Skip the PNG/SVG figures.
     #[arg(long)]
     no_plots: bool,
@@ -83,6 +87,9 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
     let mut b = Settings::builder().backend(a.solver.parse::<Backend>()?);
     if let Some(h) = a.horizon {
         b = b.horizon(h);
+    }
+    if a.no_time_limit {
+        b = b.reproducible();
     }
     let settings = b.build()?;
     eprintln!(
