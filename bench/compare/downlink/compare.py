@@ -245,6 +245,7 @@ def solve_case(case, settings, subs_cache):
         return {ph: Subproblem(sch, k, m, n_streams, links, ph, rth, settings["demand_margin"]) for ph in (False, True)}
 
     t0 = time.perf_counter()
+    c0_cpu = time.process_time()
     cand = list(starts)
     iters = 0
     if scheme == "rsma" and settings["rs_from_mulp"]:
@@ -266,7 +267,7 @@ def solve_case(case, settings, subs_cache):
         if feas:
             feas_any = True
             best = max(best, c0)
-    return feas_any, best, time.perf_counter() - t0, iters
+    return feas_any, best, time.perf_counter() - t0, iters, time.process_time() - c0_cpu
 
 
 def main():
@@ -280,23 +281,31 @@ def main():
     Subproblem.OPTIONS = dict(tol_gap_abs=t, tol_gap_rel=t, tol_feas=t, max_iter=settings["conic_max_iter"],
                               iterative_refinement_max_iter=settings["conic_refinement_max_iter"],
                               iterative_refinement_reltol=settings["conic_refinement_reltol"])
-    print(f"{'case':<18} {'rust ms':>9} {'cvxpy ms':>10} {'ratio':>7} {'it rs':>6} {'it py':>6} {'C0 rust':>10} {'C0 cvxpy':>10} {'rel diff':>9}")
-    ratios = []; diffs = []
+    print(f"{'case':<18} {'rust ms':>9} {'cvxpy ms':>10} {'ratio':>7} {'rust cpu':>9} {'py cpu':>9} {'cpu ratio':>9} {'it rs':>6} {'it py':>6} {'C0 rust':>10} {'C0 cvxpy':>10} {'rel diff':>9}")
+    ratios = []; diffs = []; cpu_ratios = []
     for case in data["cases"]:
-        feas, c0, secs, its = solve_case(case, settings, None)
+        feas, c0, secs, its, cpu = solve_case(case, settings, None)
         r = case["rust"]
         ratio = secs / r["median_seconds"]
         ratios.append(ratio)
+        rcpu = r.get("cpu_seconds")
+        cpu_ratio = cpu / rcpu if rcpu else float("nan")
+        if rcpu:
+            cpu_ratios.append(cpu_ratio)
         if feas and r["feasible"]:
             diff = (r["c0"] - c0) / abs(c0)
             diffs.append(diff)
             dtxt = f"{diff:+.2e}"
         else:
             dtxt = f"feas {r['feasible']}/{feas}"
-        print(f"{case['name']:<18} {r['median_seconds']*1e3:9.2f} {secs*1e3:10.1f} {ratio:7.1f} {r['sca_iterations_total']:6d} {its:6d} "
+        print(f"{case['name']:<18} {r['median_seconds']*1e3:9.2f} {secs*1e3:10.1f} {ratio:7.1f} {(rcpu or float('nan'))*1e3:9.2f} {cpu*1e3:9.1f} {cpu_ratio:9.1f} {r['sca_iterations_total']:6d} {its:6d} "
               f"{r['c0'] if r['feasible'] else float('nan'):10.5f} {c0 if feas else float('nan'):10.5f} {dtxt:>9}")
     gm = math.exp(sum(math.log(x) for x in ratios) / len(ratios))
     print(f"geometric-mean speed-up of Rust over CVXPY: {gm:.1f}x (min {min(ratios):.1f}x, max {max(ratios):.1f}x)")
+    if cpu_ratios:
+        gc = math.exp(sum(math.log(x) for x in cpu_ratios) / len(cpu_ratios))
+        print(f"geometric-mean CPU-time speed-up: {gc:.1f}x (min {min(cpu_ratios):.1f}x, max {max(cpu_ratios):.1f}x)"
+              " - insensitive to other jobs on a shared machine")
     if diffs:
         print(f"C0 (Rust - CVXPY)/CVXPY: min {min(diffs):+.2e}, max {max(diffs):+.2e}")
     print("note: CVXPY times include one DPP compilation per scheme/phase per case (the first solve);"

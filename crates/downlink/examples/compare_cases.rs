@@ -9,6 +9,17 @@ use rsma_downlink::starts;
 use rsma_downlink::{solve_slot, Scheme, SlotProblem, SolverSettings};
 use serde_json::{json, Value};
 
+/// CPU time of the calling thread in seconds (Linux `/proc/thread-self/schedstat`), so that the
+/// ratio does not depend on how loaded the shared machine is. None elsewhere.
+fn thread_cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/thread-self/schedstat").ok()?;
+    s.split_whitespace()
+        .next()?
+        .parse::<f64>()
+        .ok()
+        .map(|ns| ns * 1e-9)
+}
+
 fn cvec(v: &[num_complex::Complex64]) -> Value {
     Value::Array(v.iter().map(|c| json!([c.re, c.im])).collect())
 }
@@ -60,11 +71,16 @@ fn main() {
             // warm-up, then the median of `reps` solves
             let mut sol = solve_slot(&p, &settings).unwrap();
             let mut times = Vec::with_capacity(reps);
+            let cpu0 = thread_cpu_seconds();
             for _ in 0..reps {
                 let t = Instant::now();
                 sol = solve_slot(&p, &settings).unwrap();
                 times.push(t.elapsed().as_secs_f64());
             }
+            let cpu = match (cpu0, thread_cpu_seconds()) {
+                (Some(a), Some(b)) => Some((b - a) / reps as f64),
+                _ => None,
+            };
             times.sort_by(|a, b| a.partial_cmp(b).unwrap());
             cases.push(json!({
                 "name": format!("{name}-{}", scheme.name()),
@@ -77,6 +93,7 @@ fn main() {
                     "feasible": sol.feasible,
                     "c0": sol.multicast_bps / p.bandwidth_hz,
                     "median_seconds": times[times.len() / 2],
+                    "cpu_seconds": cpu,
                     "sca_iterations_total": sol.total_iterations,
                 }
             }));

@@ -23,7 +23,8 @@ use crate::slot::{solve_slot_with_starts, SlotSolution};
 pub struct LatencyOptions {
     /// Solve the post-delivery slots at minimum power (else they are left unsolved).
     pub post_delivery_min_power: bool,
-    /// Cold starts of warm-started slots (the neighbour's precoders are tried first).
+    /// Cold starts of warm-started slots besides the neighbour's precoders. 0 (default): the
+    /// neighbour's solution only, with the cold starts as fallback when it ends infeasible.
     pub warm_cold_starts: usize,
     /// Worker threads (0 = rayon's pool size).
     pub threads: usize,
@@ -37,7 +38,7 @@ impl Default for LatencyOptions {
     fn default() -> Self {
         LatencyOptions {
             post_delivery_min_power: true,
-            warm_cold_starts: 1,
+            warm_cold_starts: 0,
             threads: 0,
             warm_rs_from_mulp: false,
         }
@@ -122,8 +123,12 @@ pub fn solve_latency_with(
         threads: 1,
         ..settings.clone()
     };
+    let first_slot = SolverSettings {
+        threads: if threads > 1 { 0 } else { 1 },
+        ..settings.clone()
+    };
     let warm_settings = SolverSettings {
-        starts: opts.warm_cold_starts.max(1),
+        starts: opts.warm_cold_starts,
         rs_from_mulp: settings.rs_from_mulp && opts.warm_rs_from_mulp,
         ..per_slot.clone()
     };
@@ -131,10 +136,17 @@ pub fn solve_latency_with(
     let mut solved: Vec<SlotSolution> = Vec::with_capacity(t_total);
     let mut delivered = 0.0;
     let mut latency = None;
-    let chunk = 2 * threads;
+    // runs of 4 slots per thread: long enough that few slots start cold, short enough that
+    // little is solved speculatively past the delivery slot
+    let chunk = 4 * threads;
     let mut start = 0;
     while start < t_total && latency.is_none() {
-        let end = (start + chunk).min(t_total);
+        // the very first slot alone (cold, starts in parallel), then everything warm from it
+        let end = if start == 0 {
+            1
+        } else {
+            (start + chunk).min(t_total)
+        };
         // split the chunk into `threads` contiguous runs; warm start along each run
         let idx: Vec<usize> = (start..end).collect();
         let run_len = idx.len().div_ceil(threads);
@@ -146,15 +158,20 @@ pub fn solve_latency_with(
             .enumerate()
             .map(|(r, run)| {
                 let mut out = Vec::with_capacity(run.len());
-                let mut warm = if r == 0 { prev.clone() } else { None };
+                // every run starts from the last solved slot (the neighbour of run 0, a few
+                // slots back for the others); only the very first chunk starts cold
+                let _ = r;
+                let mut warm = prev.clone();
+                let mut cache: crate::sca::SolverCache = None;
                 for &t in run {
                     let sol = match &warm {
-                        Some(p) => solve_slot_with_starts(
+                        Some(p) => crate::slot::solve_slot_warm(
                             &slots[t],
                             &warm_settings,
                             std::slice::from_ref(p),
+                            Some(&mut cache),
                         ),
-                        None => solve_slot_with_starts(&slots[t], &per_slot, &[]),
+                        None => solve_slot_with_starts(&slots[t], &first_slot, &[]),
                     }
                     .map_err(|e| prefix_err(e, t))?;
                     if sol.feasible {

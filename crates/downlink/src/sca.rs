@@ -520,10 +520,9 @@ pub(crate) fn run(
     run_inner(st, np, start, penalty, settings, false, cache)
 }
 
-/// A Clarabel solver that can be kept between SCA runs of one structure (same sparsity
-/// pattern) to skip the setup; `solve_slot` passes a fresh one per start so that results do
-/// not depend on the start order or the thread count.
-#[allow(dead_code)]
+/// A Clarabel solver kept between SCA runs of one structure (same sparsity pattern) to skip
+/// the setup. `solve_slot` uses a fresh one per start so that its results do not depend on the
+/// start order or the thread count; the latency planner keeps one along each run of slots.
 pub(crate) type SolverCache = Option<DefaultSolver<f64>>;
 
 fn run_inner(

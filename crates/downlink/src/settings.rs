@@ -8,7 +8,8 @@ pub struct SolverSettings {
     /// Stopping rule of Algorithm 2: stop when the objective (bit/s/Hz) changes by less than
     /// `tolerance * max(1, |objective|)` between two iterations.
     pub tolerance: f64,
-    /// Number of deterministic cold starts (see [`crate::starts`]); at least 1.
+    /// Number of deterministic cold starts (see [`crate::starts`]). 0 is allowed only with
+    /// warm starts ([`crate::solve_slot_with_starts`]); `solve_slot` uses at least 1.
     pub starts: usize,
     /// RS only: also start from the best MU-LP solution (C_k = 0), which guarantees RS >= MU-LP.
     pub rs_from_mulp: bool,
@@ -90,9 +91,8 @@ impl SolverSettingsBuilder {
     setter!(conic_refinement_max_iter, u32);
     setter!(conic_refinement_reltol, f64);
 
-    /// Finish; clamps `starts` to at least 1 and `max_sca_iterations` to at least 1.
+    /// Finish; clamps `max_sca_iterations` to at least 1.
     pub fn build(mut self) -> SolverSettings {
-        self.s.starts = self.s.starts.max(1);
         self.s.max_sca_iterations = self.s.max_sca_iterations.max(1);
         self.s
     }

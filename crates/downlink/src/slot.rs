@@ -55,14 +55,47 @@ pub fn solve_slot(
     problem: &SlotProblem,
     settings: &SolverSettings,
 ) -> Result<SlotSolution, DownlinkError> {
-    solve_slot_with_starts(problem, settings, &[])
+    solve_slot_inner(problem, settings, &[], None)
 }
 
 /// As [`solve_slot`], with extra starts (e.g. the neighbouring slot's precoders) tried first.
+/// With `settings.starts == 0` only the extra starts are used, and the deterministic cold
+/// starts (2) are tried when none of them ends feasible.
 pub fn solve_slot_with_starts(
     problem: &SlotProblem,
     settings: &SolverSettings,
     extra_starts: &[Precoders],
+) -> Result<SlotSolution, DownlinkError> {
+    solve_slot_warm(problem, settings, extra_starts, None)
+}
+
+/// [`solve_slot_with_starts`] keeping one Clarabel solver along a run of slots of the same
+/// structure (the latency planner): the setup is paid once per run, not once per slot.
+pub(crate) fn solve_slot_warm(
+    problem: &SlotProblem,
+    settings: &SolverSettings,
+    extra_starts: &[Precoders],
+    cache: Option<&mut sca::SolverCache>,
+) -> Result<SlotSolution, DownlinkError> {
+    let sol = solve_slot_inner(problem, settings, extra_starts, cache)?;
+    if !sol.feasible && settings.starts == 0 {
+        let cold = SolverSettings {
+            starts: 2,
+            ..settings.clone()
+        };
+        let mut again = solve_slot_inner(problem, &cold, extra_starts, None)?;
+        again.total_iterations += sol.total_iterations;
+        again.solve_seconds += sol.solve_seconds;
+        return Ok(again);
+    }
+    Ok(sol)
+}
+
+fn solve_slot_inner(
+    problem: &SlotProblem,
+    settings: &SolverSettings,
+    extra_starts: &[Precoders],
+    cache: Option<&mut sca::SolverCache>,
 ) -> Result<SlotSolution, DownlinkError> {
     let t0 = Instant::now();
     let np = problem.normalize()?;
@@ -79,13 +112,13 @@ pub fn solve_slot_with_starts(
         // RS from the MU-LP solution (C_k = 0): RS can never end below MU-LP.
         let mut mp = np.clone();
         mp.scheme = Scheme::Mulp;
-        let (best, runs) = multi_start(&mp, &start_list, &penalty, settings)?;
+        let (best, runs) = multi_start(&mp, &start_list, &penalty, settings, None)?;
         total_iterations += runs.iter().map(|r| r.iterations).sum::<usize>();
         if let Some(b) = best {
             start_list.insert(0, b.q);
         }
     }
-    let (best, runs) = multi_start(&np, &start_list, &penalty, settings)?;
+    let (best, runs) = multi_start(&np, &start_list, &penalty, settings, cache)?;
     total_iterations += runs.iter().map(|r| r.iterations).sum::<usize>();
     let starts_tried = runs.len();
     let starts_feasible = runs.iter().filter(|r| r.feasible).count();
@@ -181,6 +214,7 @@ fn multi_start(
     extra: &[Vec<Vec<C>>],
     penalty: &[f64],
     settings: &SolverSettings,
+    cache: Option<&mut sca::SolverCache>,
 ) -> Result<(Option<ScaRun>, Vec<ScaRun>), DownlinkError> {
     let st = Structure::new(np);
     let mut list: Vec<Vec<Vec<C>>> = extra
@@ -188,10 +222,26 @@ fn multi_start(
         .filter(|q| q.len() == st.n_streams)
         .cloned()
         .collect();
-    for r in starts::recipes(np.scheme, settings.starts) {
+    // no cold starts only makes sense with warm starts (see `solve_slot_with_starts`)
+    let n_cold = if list.is_empty() {
+        settings.starts.max(1)
+    } else {
+        settings.starts
+    };
+    for r in starts::recipes(np.scheme, n_cold) {
         list.push(starts::build(np, &r));
     }
-    let runs: Vec<Result<ScaRun, DownlinkError>> = if settings.threads == 1 || list.len() == 1 {
+    let runs: Vec<Result<ScaRun, DownlinkError>> = if let (Some(c), 1) = (cache, list.len()) {
+        // warm-started slot of the latency planner: keep one solver along the run of slots
+        vec![sca::run(
+            &st,
+            np,
+            list.pop().expect("one start"),
+            penalty,
+            settings,
+            c,
+        )]
+    } else if settings.threads == 1 || list.len() == 1 {
         // a fresh solver per start (re-used across its SCA iterations): sharing one across
         // starts would make the equilibration, hence the last digits, depend on the start
         // order and on the thread count
@@ -200,10 +250,7 @@ fn multi_start(
             .collect()
     } else {
         list.into_par_iter()
-            .map_init(
-                || None,
-                |cache, q| sca::run(&st, np, q, penalty, settings, cache),
-            )
+            .map(|q| sca::run(&st, np, q, penalty, settings, &mut None))
             .collect()
     };
     let runs: Vec<ScaRun> = runs.into_iter().collect::<Result<_, _>>()?;

@@ -43,7 +43,7 @@ pub struct StartRecipe {
     pub common_share: f64,
 }
 
-/// The first `n` recipes of the fixed start list.
+/// The first `n` recipes of the fixed start list (cycled when n exceeds it).
 pub fn recipes(scheme: Scheme, n: usize) -> Vec<StartRecipe> {
     use CommonBeam::*;
     use PrivateBeams::*;
@@ -103,7 +103,7 @@ pub fn recipes(scheme: Scheme, n: usize) -> Vec<StartRecipe> {
             },
         ],
     };
-    list.into_iter().cycle().take(n.max(1)).collect()
+    list.into_iter().cycle().take(n).collect()
 }
 
 /// Max-min multicast beam heuristic (see [`CommonBeam::MaxMin`]).
