@@ -10,7 +10,8 @@
 //! * [`channel::channels_from_positions`] - channels from LV pose and FV positions;
 //! * [`solve_slot`] / [`solve_slot_with_starts`] - one slot: C0, splits, private rates,
 //!   precoders, feasibility, per-SCA-iteration log;
-//! * [`latency::solve_latency`] - the multi-slot FEEL latency with per-slot solutions;
+//! * [`latency::solve_latency`] / [`latency::solve_latency_with`] (with [`latency::LatencyOptions`])
+//!   - the multi-slot FEEL latency with per-slot solutions (precoders, SCA logs);
 //! * [`minpower::solve_min_power`] - post-delivery unicast-only slots at minimum power;
 //! * [`rates::evaluate`] - from-scratch rates of given precoders;
 //! * [`montecarlo::evaluate`] - ergodic rates and outage on sampled true channels.

@@ -1,4 +1,4 @@
-//! Deterministic initialisations of the SCA (Algorithm 2's P^[0]).
+//! Deterministic initialisations of the SCA (Algorithm 2's P^(0)).
 //!
 //! Single SCA runs can end a few per cent below the best, so several starts are tried:
 //! common beams (a max-min multicast heuristic, the principal singular direction of the stacked
