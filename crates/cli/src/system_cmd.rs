@@ -27,6 +27,9 @@ pub struct ReproduceArgs {
     /// A reduced, faster reproduction (fewer sweep points and learning rounds).
     #[arg(long)]
     pub quick: bool,
+    /// IDX data for Fig 4 (FEEL); Fig 4 is skipped, and the report says so, when it is absent.
+    #[arg(long, default_value = "data/mnist")]
+    pub data: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -84,8 +87,22 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let progress = Messages(pb.clone());
     let model_bits = rsma_system::model_bits(&config);
     let run = rsma_system::run::run_coupled(&config, model_bits, &progress)?;
-    let feel = None;
-    let files = rsma_system::output::write_run(&run, feel, &args.out)?;
+    let feel = if config.feel.enabled {
+        let eval_every = (config.feel.rounds / 15).max(1);
+        let rounds = rsma_system::feel::train(&config, &args.out.join("feel_training"), eval_every, |n, total, acc| {
+            if n % eval_every == 0 || n == total {
+                progress.message(&format!(
+                    "feel: round {n}/{total}{}",
+                    acc.map_or(String::new(), |a| format!(", test accuracy {:.2}%", 100.0 * a))
+                ));
+            }
+        })
+        .map_err(anyhow::Error::msg)?;
+        Some(rsma_system::feel_curves(&run, rounds))
+    } else {
+        None
+    };
+    let files = rsma_system::output::write_run(&run, feel.as_ref(), &args.out)?;
     pb.finish_and_clear();
     for s in &run.schemes {
         println!(
@@ -107,7 +124,25 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
 }
 
 pub fn reproduce(args: ReproduceArgs) -> anyhow::Result<()> {
-    anyhow::bail!("`reproduce` is not implemented yet ({args:?})")
+    let pb = ProgressBar::new_spinner();
+    pb.enable_steady_tick(std::time::Duration::from_millis(200));
+    let progress = Messages(pb.clone());
+    let data = args.data.is_dir().then_some(args.data.as_path());
+    if data.is_none() {
+        progress.message(&format!(
+            "no data at {}: Fig 4 (FEEL) is skipped (run scripts/fetch-data)",
+            args.data.display()
+        ));
+    }
+    let t0 = std::time::Instant::now();
+    let report = rsma_system::reproduce::reproduce(&args.out, args.quick, data, &progress)?;
+    pb.finish_and_clear();
+    println!(
+        "reproduction finished in {:.0} s: {}",
+        t0.elapsed().as_secs_f64(),
+        report.display()
+    );
+    Ok(())
 }
 
 struct Bar(ProgressBar);

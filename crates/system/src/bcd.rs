@@ -72,7 +72,7 @@ pub struct BcdSettings {
 }
 
 /// One BCD iterate (the paper's Fig 9 plots `objective` and `gap` against `iteration`).
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct BcdIterate {
     /// 0 = initialisation (stand-alone platoon, then the downlink on its trajectory).
     pub iteration: usize,

@@ -20,10 +20,24 @@ use crate::config::SchemeName;
 pub struct RoundMetrics {
     pub round: usize,
     pub train_loss: f64,
-    pub val_loss: f64,
-    pub val_acc: f64,
-    pub test_loss: f64,
-    pub test_acc: f64,
+    /// Validation and test metrics; `None` in rounds that were not evaluated.
+    pub val_loss: Option<f64>,
+    pub val_acc: Option<f64>,
+    pub test_loss: Option<f64>,
+    pub test_acc: Option<f64>,
+}
+
+impl From<&rsma_learning::metrics::MetricsRow> for RoundMetrics {
+    fn from(r: &rsma_learning::metrics::MetricsRow) -> Self {
+        RoundMetrics {
+            round: r.round,
+            train_loss: r.train_loss,
+            val_loss: r.val_loss,
+            val_acc: r.val_acc,
+            test_loss: r.test_loss,
+            test_acc: r.test_acc,
+        }
+    }
 }
 
 /// The learning curve and each scheme's time per round.
@@ -42,8 +56,9 @@ pub fn round_time(latency_s: Option<f64>, local_compute_s: f64, uplink_s: f64) -
 }
 
 impl FeelCurves {
+    /// Test accuracy of the last evaluated round.
     pub fn final_test_acc(&self) -> Option<f64> {
-        self.rounds.last().map(|r| r.test_acc)
+        self.rounds.iter().rev().find_map(|r| r.test_acc)
     }
 
     /// Wall-clock time at the end of round `round` (1-based) for a scheme.
@@ -63,6 +78,7 @@ impl FeelCurves {
                 let t = self
                     .time_at(scheme, r.round)
                     .map_or(String::new(), |t| t.to_string());
+                let o = |x: Option<f64>| x.map_or(String::new(), |v| v.to_string());
                 let _ = writeln!(
                     s,
                     "{},{},{},{},{},{},{},{}",
@@ -70,10 +86,10 @@ impl FeelCurves {
                     r.round,
                     t,
                     r.train_loss,
-                    r.val_loss,
-                    r.val_acc,
-                    r.test_loss,
-                    r.test_acc
+                    o(r.val_loss),
+                    o(r.val_acc),
+                    o(r.test_loss),
+                    o(r.test_acc)
                 );
             }
         }
@@ -85,10 +101,10 @@ impl FeelCurves {
         let mut acc = LineChart::new("FEEL test accuracy", "time [s]", "test accuracy");
         let mut loss = LineChart::new("FEEL test loss", "time [s]", "test loss");
         for (&scheme, _) in &self.round_time_s {
-            let pts = |f: fn(&RoundMetrics) -> f64| -> Vec<(f64, f64)> {
+            let pts = |f: fn(&RoundMetrics) -> Option<f64>| -> Vec<(f64, f64)> {
                 self.rounds
                     .iter()
-                    .filter_map(|r| self.time_at(scheme, r.round).map(|t| (t, f(r))))
+                    .filter_map(|r| Some((self.time_at(scheme, r.round)?, f(r)?)))
                     .collect()
             };
             acc = acc.series(Series::new(scheme.label(), pts(|r| r.test_acc)));
@@ -110,10 +126,10 @@ mod tests {
             .map(|round| RoundMetrics {
                 round,
                 train_loss: 1.0 / round as f64,
-                val_loss: 1.0,
-                val_acc: 0.5,
-                test_loss: 1.0,
-                test_acc: 0.1 * round as f64,
+                val_loss: Some(1.0),
+                val_acc: Some(0.5),
+                test_loss: Some(1.0),
+                test_acc: (round != 3).then_some(0.1 * round as f64),
             })
             .collect();
         let mut rt = BTreeMap::new();
@@ -129,6 +145,56 @@ mod tests {
         let csv = c.csv();
         assert_eq!(csv.lines().count(), 7);
         assert!(csv.contains("noma,2,,"));
-        assert_eq!(c.final_test_acc(), Some(0.30000000000000004));
+        assert_eq!(c.final_test_acc(), Some(0.2));
     }
+}
+
+/// Trains the CNN once by federated learning across the followers of `config` (rounds,
+/// algorithm, split and seed from `[feel]`), checkpointing into `dir` so that an interrupted
+/// run resumes; evaluates on validation and test sets every `eval_every` rounds.
+pub fn train(
+    config: &crate::Config,
+    dir: &Path,
+    eval_every: usize,
+    mut on_round: impl FnMut(usize, usize, Option<f64>),
+) -> Result<Vec<RoundMetrics>, String> {
+    use rsma_learning as ln;
+    let f = &config.feel;
+    let data = Path::new(&f.data);
+    let splits = ln::load_dir(data, ln::SplitRule::Random, config.seed).map_err(|e| {
+        format!(
+            "feel.data = {:?}: {e}; fetch MNIST with scripts/fetch-data, point feel.data at a directory with the four IDX files, or set feel.enabled = false",
+            f.data
+        )
+    })?;
+    let partition = if f.split == "iid" {
+        ln::fed::PartitionSpec::Iid
+    } else {
+        let alpha = f
+            .split
+            .strip_prefix("dirichlet:")
+            .and_then(|a| a.parse().ok())
+            .ok_or_else(|| format!("feel.split = {:?}: use \"iid\" or \"dirichlet:<alpha>\"", f.split))?;
+        ln::fed::PartitionSpec::Dirichlet(alpha)
+    };
+    let fed = ln::FedConfig {
+        vehicles: config.followers(),
+        algorithm: match f.algorithm {
+            crate::config::Algorithm::Fedsgd => ln::Algorithm::FedSgd,
+            crate::config::Algorithm::Fedavg => ln::Algorithm::FedAvg { local_epochs: 1 },
+        },
+        partition,
+        seed: config.seed,
+        ..ln::FedConfig::default()
+    };
+    let mut opts = ln::RunOptions::new(dir, f.rounds);
+    opts.eval_every = eval_every.max(1);
+    opts.checkpoint_every = opts.eval_every;
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let outcome = ln::run(fed, &splits, &opts, &stop, |p| on_round(p.round, p.rounds, p.last_test_acc))
+        .map_err(|e| format!("federated training: {e}"))?;
+    if outcome.interrupted {
+        return Err("federated training was interrupted; rerun to resume from the checkpoint".into());
+    }
+    Ok(outcome.rows.iter().map(RoundMetrics::from).collect())
 }

@@ -8,6 +8,7 @@ pub mod config;
 pub mod coupling;
 pub mod feel;
 pub mod output;
+pub mod reproduce;
 pub mod run;
 pub mod store;
 pub mod sweep;
@@ -28,10 +29,29 @@ pub fn model_bits(config: &Config) -> f64 {
     }
 }
 
+/// The FEEL curves of a coupled run: the learning curve and each scheme's round time.
+pub fn feel_curves(run: &run::CoupledRun, rounds: Vec<feel::RoundMetrics>) -> feel::FeelCurves {
+    let f = &run.config.feel;
+    let mut round_time_s = std::collections::BTreeMap::new();
+    let mut downlink_latency_s = std::collections::BTreeMap::new();
+    for s in &run.schemes {
+        let l = s.plan.latency.latency_s;
+        round_time_s.insert(s.scheme, feel::round_time(l, f.local_compute_s, f.uplink_s));
+        downlink_latency_s.insert(s.scheme, l);
+    }
+    feel::FeelCurves {
+        rounds,
+        round_time_s,
+        downlink_latency_s,
+    }
+}
+
 /// Evaluates one sweep point: the coupled run of its configuration, as the JSON summary.
+///
+/// FEEL training is not part of a sweep point (the learning curve does not depend on the
+/// downlink, see feel.rs); `feel_final_test_acc` is therefore null.
 pub fn evaluate_point(point: &sweep::Point) -> Result<serde_json::Value, String> {
-    Err(format!(
-        "the coupled run is not wired to the solvers yet (point {})",
-        point.label()
-    ))
+    let run = run::run_coupled(&point.config, model_bits(&point.config), &run::Quiet).map_err(|e| e.to_string())?;
+    let summary = output::summary(&run, None);
+    serde_json::to_value(&summary.schemes).map_err(|e| e.to_string())
 }
