@@ -89,14 +89,22 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let run = rsma_system::run::run_coupled(&config, model_bits, &progress)?;
     let feel = if config.feel.enabled {
         let eval_every = (config.feel.rounds / 15).max(1);
-        let rounds = rsma_system::feel::train(&config, &args.out.join("feel_training"), eval_every, |n, total, acc| {
-            if n % eval_every == 0 || n == total {
-                progress.message(&format!(
-                    "feel: round {n}/{total}{}",
-                    acc.map_or(String::new(), |a| format!(", test accuracy {:.2}%", 100.0 * a))
-                ));
-            }
-        })
+        let rounds = rsma_system::feel::train(
+            &config,
+            &args.out.join("feel_training"),
+            eval_every,
+            |n, total, acc| {
+                if n % eval_every == 0 || n == total {
+                    progress.message(&format!(
+                        "feel: round {n}/{total}{}",
+                        acc.map_or(String::new(), |a| format!(
+                            ", test accuracy {:.2}%",
+                            100.0 * a
+                        ))
+                    ));
+                }
+            },
+        )
         .map_err(anyhow::Error::msg)?;
         Some(rsma_system::feel_curves(&run, rounds))
     } else {

@@ -174,7 +174,12 @@ pub fn train(
             .split
             .strip_prefix("dirichlet:")
             .and_then(|a| a.parse().ok())
-            .ok_or_else(|| format!("feel.split = {:?}: use \"iid\" or \"dirichlet:<alpha>\"", f.split))?;
+            .ok_or_else(|| {
+                format!(
+                    "feel.split = {:?}: use \"iid\" or \"dirichlet:<alpha>\"",
+                    f.split
+                )
+            })?;
         ln::fed::PartitionSpec::Dirichlet(alpha)
     };
     let fed = ln::FedConfig {
@@ -191,10 +196,14 @@ pub fn train(
     opts.eval_every = eval_every.max(1);
     opts.checkpoint_every = opts.eval_every;
     let stop = std::sync::atomic::AtomicBool::new(false);
-    let outcome = ln::run(fed, &splits, &opts, &stop, |p| on_round(p.round, p.rounds, p.last_test_acc))
-        .map_err(|e| format!("federated training: {e}"))?;
+    let outcome = ln::run(fed, &splits, &opts, &stop, |p| {
+        on_round(p.round, p.rounds, p.last_test_acc)
+    })
+    .map_err(|e| format!("federated training: {e}"))?;
     if outcome.interrupted {
-        return Err("federated training was interrupted; rerun to resume from the checkpoint".into());
+        return Err(
+            "federated training was interrupted; rerun to resume from the checkpoint".into(),
+        );
     }
     Ok(outcome.rows.iter().map(RoundMetrics::from).collect())
 }

@@ -51,7 +51,8 @@ pub fn feel_curves(run: &run::CoupledRun, rounds: Vec<feel::RoundMetrics>) -> fe
 /// FEEL training is not part of a sweep point (the learning curve does not depend on the
 /// downlink, see feel.rs); `feel_final_test_acc` is therefore null.
 pub fn evaluate_point(point: &sweep::Point) -> Result<serde_json::Value, String> {
-    let run = run::run_coupled(&point.config, model_bits(&point.config), &run::Quiet).map_err(|e| e.to_string())?;
+    let run = run::run_coupled(&point.config, model_bits(&point.config), &run::Quiet)
+        .map_err(|e| e.to_string())?;
     let summary = output::summary(&run, None);
     serde_json::to_value(&summary.schemes).map_err(|e| e.to_string())
 }

@@ -14,7 +14,7 @@ use rsma_plot::{LineChart, Mark, Series};
 use serde::{Deserialize, Serialize};
 
 use crate::bcd::BcdIterate;
-use crate::config::{Config, CsitMode, SchemeName, ScenarioName, Weather};
+use crate::config::{Config, CsitMode, ScenarioName, SchemeName, Weather};
 use crate::feel::{self, FeelCurves, RoundMetrics};
 use crate::output::{self, write_file};
 use crate::run::{self, CoupledRun, RunProgress};
@@ -54,7 +54,9 @@ pub struct SchemeDigest {
 }
 
 fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
-    let (s, n) = v.filter(|x| x.is_finite()).fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
+    let (s, n) = v
+        .filter(|x| x.is_finite())
+        .fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     (n > 0).then(|| s / n as f64)
 }
 
@@ -66,7 +68,12 @@ pub fn digest(name: &str, title: &str, run: &CoupledRun) -> CaseDigest {
             let m = &s.platoon.evaluation.motion;
             let n = s.plan.latency.latency_slots.unwrap_or(0);
             let rates = &s.plan.sum_rate_bps;
-            let sol0 = s.plan.latency.slots.first().and_then(|o| o.solution.as_ref());
+            let sol0 = s
+                .plan
+                .latency
+                .slots
+                .first()
+                .and_then(|o| o.solution.as_ref());
             let d = SchemeDigest {
                 latency_s: s.plan.latency.latency_s,
                 objective: s.objective.is_finite().then_some(s.objective),
@@ -82,11 +89,21 @@ pub fn digest(name: &str, title: &str, run: &CoupledRun) -> CaseDigest {
                 failed_nmpc_steps: s.platoon.failed_steps,
                 infeasible_slots: s.plan.infeasible_slots,
                 wall_seconds: s.wall_seconds,
-                mean_multicast_bps: mean(s.plan.latency.slots[..n.min(rates.len())].iter().map(|o| o.multicast_bps)),
+                mean_multicast_bps: mean(
+                    s.plan.latency.slots[..n.min(rates.len())]
+                        .iter()
+                        .map(|o| o.multicast_bps),
+                ),
                 mean_sum_rate_before_bps: mean(rates[..n.min(rates.len())].iter().copied()),
                 mean_sum_rate_after_bps: mean(rates[n.min(rates.len())..].iter().copied()),
-                sca_log: sol0.map_or(vec![], |x| x.log.iter().map(|l| (l.phase, l.value)).collect()),
-                mpc_log: s.platoon.steps.first().map_or(vec![], |st| st.objective_per_iteration.clone()),
+                sca_log: sol0.map_or(vec![], |x| {
+                    x.log.iter().map(|l| (l.phase, l.value)).collect()
+                }),
+                mpc_log: s
+                    .platoon
+                    .steps
+                    .first()
+                    .map_or(vec![], |st| st.objective_per_iteration.clone()),
                 nmpc_solve_ms_median: s.platoon.evaluation.solve_ms.median,
                 nmpc_solve_ms_max: s.platoon.evaluation.solve_ms.max,
             };
@@ -173,7 +190,12 @@ fn base_config(plan: &Plan) -> Config {
 }
 
 /// Runs (or resumes) the whole reproduction into `out`; returns the path of `report.md`.
-pub fn reproduce(out: &Path, quick: bool, feel_data: Option<&Path>, progress: &dyn RunProgress) -> Result<PathBuf, ReproduceError> {
+pub fn reproduce(
+    out: &Path,
+    quick: bool,
+    feel_data: Option<&Path>,
+    progress: &dyn RunProgress,
+) -> Result<PathBuf, ReproduceError> {
     let plan = Plan::new(quick);
     let store = Store::open(out.join(".units"))?;
     let base = base_config(&plan);
@@ -181,9 +203,24 @@ pub fn reproduce(out: &Path, quick: bool, feel_data: Option<&Path>, progress: &d
 
     // Figs 3 / 7 / 8, Tables III / IV, Figs 5 and 9-11: the three coupled cases.
     let cases: [(&str, &str, ScenarioName, Weather); 3] = [
-        ("fig3_s1", "S1 (obstacle), dry road", ScenarioName::S1, Weather::Dry),
-        ("fig7_s2", "S2 (crossroad), dry road", ScenarioName::S2, Weather::Dry),
-        ("fig8_s1_rain", "S1 (obstacle), rainy road", ScenarioName::S1, Weather::Rain),
+        (
+            "fig3_s1",
+            "S1 (obstacle), dry road",
+            ScenarioName::S1,
+            Weather::Dry,
+        ),
+        (
+            "fig7_s2",
+            "S2 (crossroad), dry road",
+            ScenarioName::S2,
+            Weather::Dry,
+        ),
+        (
+            "fig8_s1_rain",
+            "S1 (obstacle), rainy road",
+            ScenarioName::S1,
+            Weather::Rain,
+        ),
     ];
     let mut digests = BTreeMap::new();
     for (name, title, scenario, weather) in cases {
@@ -196,7 +233,8 @@ pub fn reproduce(out: &Path, quick: bool, feel_data: Option<&Path>, progress: &d
         let mut c = base.clone();
         c.scenario.name = scenario;
         c.scenario.weather = weather;
-        let r = run::run_coupled(&c, model_bits, progress).map_err(|e| unit_err(name)(e.to_string()))?;
+        let r = run::run_coupled(&c, model_bits, progress)
+            .map_err(|e| unit_err(name)(e.to_string()))?;
         output::write_run(&r, None, &out.join(name))?;
         let d = digest(name, title, &r);
         store.put(name, &d)?;
@@ -211,19 +249,30 @@ pub fn reproduce(out: &Path, quick: bool, feel_data: Option<&Path>, progress: &d
             let rounds: Vec<RoundMetrics> = match store.get::<Vec<RoundMetrics>>("feel")? {
                 Some(r) => r,
                 None => {
-                    progress.message(&format!("fig4: federated training, {} rounds", plan.feel_rounds));
+                    progress.message(&format!(
+                        "fig4: federated training, {} rounds",
+                        plan.feel_rounds
+                    ));
                     let mut c = base.clone();
                     c.feel.enabled = true;
                     c.feel.rounds = plan.feel_rounds;
                     c.feel.data = dir.to_string_lossy().into_owned();
-                    let r = feel::train(&c, &out.join("fig4_feel").join("training"), plan.feel_eval_every, |n, total, acc| {
-                        if n % plan.feel_eval_every == 0 {
-                            progress.message(&format!(
-                                "fig4: round {n}/{total}{}",
-                                acc.map_or(String::new(), |a| format!(", test accuracy {:.2}%", 100.0 * a))
-                            ));
-                        }
-                    })
+                    let r = feel::train(
+                        &c,
+                        &out.join("fig4_feel").join("training"),
+                        plan.feel_eval_every,
+                        |n, total, acc| {
+                            if n % plan.feel_eval_every == 0 {
+                                progress.message(&format!(
+                                    "fig4: round {n}/{total}{}",
+                                    acc.map_or(String::new(), |a| format!(
+                                        ", test accuracy {:.2}%",
+                                        100.0 * a
+                                    ))
+                                ));
+                            }
+                        },
+                    )
                     .map_err(unit_err("fig4"))?;
                     store.put("feel", &r)?;
                     r
@@ -232,7 +281,10 @@ pub fn reproduce(out: &Path, quick: bool, feel_data: Option<&Path>, progress: &d
             let mut round_time_s = BTreeMap::new();
             let mut downlink_latency_s = BTreeMap::new();
             for (scheme, d) in &s1.schemes {
-                round_time_s.insert(*scheme, feel::round_time(d.latency_s, base.feel.local_compute_s, base.feel.uplink_s));
+                round_time_s.insert(
+                    *scheme,
+                    feel::round_time(d.latency_s, base.feel.local_compute_s, base.feel.uplink_s),
+                );
                 downlink_latency_s.insert(*scheme, d.latency_s);
             }
             let curves = FeelCurves {
@@ -261,10 +313,20 @@ const CSIT_MODES: [(&str, CsitMode, f64); 3] = [
     ("fixed-0.05", CsitMode::Fixed, 0.05),
 ];
 
-fn latency_sweep(plan: &Plan, base: &Config, model_bits: f64, store: &Store, progress: &dyn RunProgress) -> Result<Vec<LatencyPoint>, ReproduceError> {
+fn latency_sweep(
+    plan: &Plan,
+    base: &Config,
+    model_bits: f64,
+    store: &Store,
+    progress: &dyn RunProgress,
+) -> Result<Vec<LatencyPoint>, ReproduceError> {
     // Grid: (vehicles, power) pairs of the two one-dimensional sweeps, each for every CSIT
     // mode and scheme; the stand-alone trajectory of each platoon size is simulated once.
-    let mut pairs: Vec<(usize, f64)> = plan.sizes.iter().map(|&k| (k, base.downlink.power_dbm)).collect();
+    let mut pairs: Vec<(usize, f64)> = plan
+        .sizes
+        .iter()
+        .map(|&k| (k, base.downlink.power_dbm))
+        .collect();
     for &p in &plan.powers_dbm {
         if !pairs.contains(&(base.scenario.vehicles, p)) {
             pairs.push((base.scenario.vehicles, p));
@@ -280,9 +342,11 @@ fn latency_sweep(plan: &Plan, base: &Config, model_bits: f64, store: &Store, pro
             .iter()
             .filter(|pr| pr.0 == k)
             .flat_map(|&(_, p)| {
-                CSIT_MODES
-                    .iter()
-                    .flat_map(move |&(name, mode, eps)| SchemeName::ALL.into_iter().map(move |s| (p, name, mode, eps, s)))
+                CSIT_MODES.iter().flat_map(move |&(name, mode, eps)| {
+                    SchemeName::ALL
+                        .into_iter()
+                        .map(move |s| (p, name, mode, eps, s))
+                })
             })
             .collect();
         let mut missing = Vec::new();
@@ -295,16 +359,22 @@ fn latency_sweep(plan: &Plan, base: &Config, model_bits: f64, store: &Store, pro
         if missing.is_empty() {
             continue;
         }
-        progress.message(&format!("fig6: platoon of {k} vehicles, {} downlink points", missing.len()));
+        progress.message(&format!(
+            "fig6: platoon of {k} vehicles, {} downlink points",
+            missing.len()
+        ));
         let mut c = base.clone();
         c.scenario.vehicles = k;
-        let (scenario, settings) = run::platoon_setup(&c).map_err(|e| unit_err("fig6")(e.to_string()))?;
+        let (scenario, settings) =
+            run::platoon_setup(&c).map_err(|e| unit_err("fig6")(e.to_string()))?;
         let stage = run::PlatoonStage {
             scenario: scenario.clone(),
             settings,
             standalone: None,
         };
-        let (_, pv) = stage.simulate(None).map_err(|e| unit_err("fig6")(e.to_string()))?;
+        let (_, pv) = stage
+            .simulate(None)
+            .map_err(|e| unit_err("fig6")(e.to_string()))?;
         let results: Vec<Result<LatencyPoint, ReproduceError>> = missing
             .par_iter()
             .map(|&(p, name, mode, eps, scheme)| {
@@ -313,7 +383,8 @@ fn latency_sweep(plan: &Plan, base: &Config, model_bits: f64, store: &Store, pro
                 c.downlink.csit = mode;
                 c.downlink.csit_error = eps;
                 let mut stage = run::DownlinkStage::new(&c, scheme, model_bits, &scenario);
-                let (plan, _) = crate::bcd::DownlinkBlock::solve(&mut stage, &pv.trajectory).map_err(|e| unit_err("fig6")(e.to_string()))?;
+                let (plan, _) = crate::bcd::DownlinkBlock::solve(&mut stage, &pv.trajectory)
+                    .map_err(|e| unit_err("fig6")(e.to_string()))?;
                 let point = LatencyPoint {
                     vehicles: k,
                     power_dbm: p,
@@ -335,9 +406,14 @@ fn latency_sweep(plan: &Plan, base: &Config, model_bits: f64, store: &Store, pro
 
 fn write_fig6(points: &[LatencyPoint], plan: &Plan, out: &Path) -> Result<(), ReproduceError> {
     let dir = out.join("fig6_latency");
-    let mut csv = String::from("vehicles,followers,power_dbm,csit,scheme,latency_s,infeasible_slots\n");
+    let mut csv =
+        String::from("vehicles,followers,power_dbm,csit,scheme,latency_s,infeasible_slots\n");
     let mut sorted = points.to_vec();
-    sorted.sort_by(|a, b| (a.csit.as_str(), a.scheme, a.vehicles).cmp(&(b.csit.as_str(), b.scheme, b.vehicles)).then(a.power_dbm.total_cmp(&b.power_dbm)));
+    sorted.sort_by(|a, b| {
+        (a.csit.as_str(), a.scheme, a.vehicles)
+            .cmp(&(b.csit.as_str(), b.scheme, b.vehicles))
+            .then(a.power_dbm.total_cmp(&b.power_dbm))
+    });
     for p in &sorted {
         let _ = writeln!(
             csv,
@@ -354,8 +430,16 @@ fn write_fig6(points: &[LatencyPoint], plan: &Plan, out: &Path) -> Result<(), Re
     write_file(&dir.join("fig6.csv"), csv)?;
     let base = Config::default();
     for (csit, _, _) in CSIT_MODES {
-        let mut by_k = LineChart::new(format!("FEEL downlink latency vs platoon size ({csit} CSIT)"), "followers K", "latency [s]");
-        let mut by_p = LineChart::new(format!("FEEL downlink latency vs transmit power ({csit} CSIT)"), "P [dBm]", "latency [s]");
+        let mut by_k = LineChart::new(
+            format!("FEEL downlink latency vs platoon size ({csit} CSIT)"),
+            "followers K",
+            "latency [s]",
+        );
+        let mut by_p = LineChart::new(
+            format!("FEEL downlink latency vs transmit power ({csit} CSIT)"),
+            "P [dBm]",
+            "latency [s]",
+        );
         for s in SchemeName::ALL {
             let k_pts: Vec<(f64, f64)> = plan
                 .sizes
@@ -363,7 +447,12 @@ fn write_fig6(points: &[LatencyPoint], plan: &Plan, out: &Path) -> Result<(), Re
                 .filter_map(|&k| {
                     sorted
                         .iter()
-                        .find(|p| p.csit == csit && p.scheme == s && p.vehicles == k && p.power_dbm == base.downlink.power_dbm)
+                        .find(|p| {
+                            p.csit == csit
+                                && p.scheme == s
+                                && p.vehicles == k
+                                && p.power_dbm == base.downlink.power_dbm
+                        })
                         .and_then(|p| Some(((k - 1) as f64, p.latency_s?)))
                 })
                 .collect();
@@ -373,7 +462,12 @@ fn write_fig6(points: &[LatencyPoint], plan: &Plan, out: &Path) -> Result<(), Re
                 .filter_map(|&pw| {
                     sorted
                         .iter()
-                        .find(|p| p.csit == csit && p.scheme == s && p.vehicles == base.scenario.vehicles && p.power_dbm == pw)
+                        .find(|p| {
+                            p.csit == csit
+                                && p.scheme == s
+                                && p.vehicles == base.scenario.vehicles
+                                && p.power_dbm == pw
+                        })
                         .and_then(|p| Some((pw, p.latency_s?)))
                 })
                 .collect();
@@ -389,12 +483,23 @@ fn write_fig6(points: &[LatencyPoint], plan: &Plan, out: &Path) -> Result<(), Re
 fn write_fig5(digests: &BTreeMap<String, CaseDigest>, out: &Path) -> Result<(), ReproduceError> {
     let dir = out.join("fig5_execution_time");
     let mut csv = String::from("case,scheme,wall_seconds,bcd_iterations\n");
-    let mut chart = LineChart::new("Execution time of the BCD per scheme", "scheme (1 = RSMA, 2 = MU-LP, 3 = NOMA)", "wall time [s]");
+    let mut chart = LineChart::new(
+        "Execution time of the BCD per scheme",
+        "scheme (1 = RSMA, 2 = MU-LP, 3 = NOMA)",
+        "wall time [s]",
+    );
     for d in digests.values() {
         let mut pts = Vec::new();
         for (i, s) in SchemeName::ALL.iter().enumerate() {
             if let Some(x) = d.schemes.get(s) {
-                let _ = writeln!(csv, "{},{},{},{}", d.name, s, x.wall_seconds, x.bcd.len() - 1);
+                let _ = writeln!(
+                    csv,
+                    "{},{},{},{}",
+                    d.name,
+                    s,
+                    x.wall_seconds,
+                    x.bcd.len() - 1
+                );
                 pts.push(((i + 1) as f64, x.wall_seconds));
             }
         }
@@ -407,21 +512,64 @@ fn write_fig5(digests: &BTreeMap<String, CaseDigest>, out: &Path) -> Result<(), 
 
 fn write_convergence(d: &CaseDigest, out: &Path) -> Result<(), ReproduceError> {
     let dir = out.join("fig9_11_convergence");
-    let mut bcd = LineChart::new("Fig 9a: BCD objective (19a), S1", "BCD iteration", "objective");
-    let mut bgap = LineChart::new("Fig 9b: BCD convergence gap, S1", "BCD iteration", "|F_n - F_(n-1)|").log_y(true);
-    let mut sca = LineChart::new("Fig 10a: SCA objective, slot 0, S1", "SCA iteration", "C0 [bit/s/Hz] (phase 2)");
-    let mut sgap = LineChart::new("Fig 10b: SCA convergence gap", "SCA iteration", "|obj_n - obj_(n-1)|").log_y(true);
-    let mut mpc = LineChart::new("Fig 11a: NMPC objective (31), step 0, S1", "solver iteration", "objective");
-    let mut mgap = LineChart::new("Fig 11b: NMPC convergence gap", "solver iteration", "|obj_n - obj_(n-1)|").log_y(true);
+    let mut bcd = LineChart::new(
+        "Fig 9a: BCD objective (19a), S1",
+        "BCD iteration",
+        "objective",
+    );
+    let mut bgap = LineChart::new(
+        "Fig 9b: BCD convergence gap, S1",
+        "BCD iteration",
+        "|F_n - F_(n-1)|",
+    )
+    .log_y(true);
+    let mut sca = LineChart::new(
+        "Fig 10a: SCA objective, slot 0, S1",
+        "SCA iteration",
+        "C0 [bit/s/Hz] (phase 2)",
+    );
+    let mut sgap = LineChart::new(
+        "Fig 10b: SCA convergence gap",
+        "SCA iteration",
+        "|obj_n - obj_(n-1)|",
+    )
+    .log_y(true);
+    let mut mpc = LineChart::new(
+        "Fig 11a: NMPC objective (31), step 0, S1",
+        "solver iteration",
+        "objective",
+    );
+    let mut mgap = LineChart::new(
+        "Fig 11b: NMPC convergence gap",
+        "solver iteration",
+        "|obj_n - obj_(n-1)|",
+    )
+    .log_y(true);
     let mut csv = String::from("figure,scheme,iteration,value\n");
     for (s, x) in &d.schemes {
-        let acc: Vec<(f64, f64)> = x.bcd.iter().filter(|i| i.accepted).map(|i| (i.iteration as f64, i.objective)).collect();
+        let acc: Vec<(f64, f64)> = x
+            .bcd
+            .iter()
+            .filter(|i| i.accepted)
+            .map(|i| (i.iteration as f64, i.objective))
+            .collect();
         bcd = bcd.series(Series::new(s.label(), acc.clone()).mark(Mark::LinePoints));
         bgap = bgap.series(Series::new(s.label(), gaps(&acc)).mark(Mark::LinePoints));
-        let obj: Vec<(f64, f64)> = x.sca_log.iter().enumerate().filter(|(_, l)| l.0 == 2).map(|(i, l)| ((i + 1) as f64, l.1)).collect();
+        let obj: Vec<(f64, f64)> = x
+            .sca_log
+            .iter()
+            .enumerate()
+            .filter(|(_, l)| l.0 == 2)
+            .map(|(i, l)| ((i + 1) as f64, l.1))
+            .collect();
         sca = sca.series(Series::new(s.label(), obj.clone()).mark(Mark::LinePoints));
         sgap = sgap.series(Series::new(s.label(), gaps(&obj)).mark(Mark::LinePoints));
-        let m: Vec<(f64, f64)> = x.mpc_log.iter().enumerate().map(|(i, v)| ((i + 1) as f64, *v)).collect();
+        let m: Vec<(f64, f64)> = x
+            .mpc_log
+            .iter()
+            .enumerate()
+            .map(|(i, v)| ((i + 1) as f64, *v))
+            .collect();
         mpc = mpc.series(Series::new(s.label(), m.clone()));
         mgap = mgap.series(Series::new(s.label(), gaps(&m)));
         for (fig, pts) in [("9", &acc), ("10", &obj), ("11", &m)] {
@@ -431,7 +579,14 @@ fn write_convergence(d: &CaseDigest, out: &Path) -> Result<(), ReproduceError> {
         }
     }
     write_file(&dir.join("convergence.csv"), csv)?;
-    for (chart, stem) in [(bcd, "fig9a_bcd_objective"), (bgap, "fig9b_bcd_gap"), (sca, "fig10a_sca_objective"), (sgap, "fig10b_sca_gap"), (mpc, "fig11a_mpc_objective"), (mgap, "fig11b_mpc_gap")] {
+    for (chart, stem) in [
+        (bcd, "fig9a_bcd_objective"),
+        (bgap, "fig9b_bcd_gap"),
+        (sca, "fig10a_sca_objective"),
+        (sgap, "fig10b_sca_gap"),
+        (mpc, "fig11a_mpc_objective"),
+        (mgap, "fig11b_mpc_gap"),
+    ] {
         match chart.save(&dir.join(stem)) {
             Ok(_) | Err(rsma_plot::PlotError::Empty { .. }) => {}
             Err(e) => return Err(e.into()),
@@ -441,7 +596,9 @@ fn write_convergence(d: &CaseDigest, out: &Path) -> Result<(), ReproduceError> {
 }
 
 fn gaps(pts: &[(f64, f64)]) -> Vec<(f64, f64)> {
-    pts.windows(2).map(|w| (w[1].0, (w[1].1 - w[0].1).abs())).collect()
+    pts.windows(2)
+        .map(|w| (w[1].0, (w[1].1 - w[0].1).abs()))
+        .collect()
 }
 
 fn f(x: Option<f64>, digits: usize) -> String {
@@ -457,7 +614,13 @@ fn verdict(ok: Option<bool>) -> &'static str {
 }
 
 /// The markdown report: each result in the paper's order, next to what the paper claims.
-fn report(plan: &Plan, digests: &BTreeMap<String, CaseDigest>, feel: Option<&FeelCurves>, points: &[LatencyPoint], model_bits: f64) -> String {
+fn report(
+    plan: &Plan,
+    digests: &BTreeMap<String, CaseDigest>,
+    feel: Option<&FeelCurves>,
+    points: &[LatencyPoint],
+    model_bits: f64,
+) -> String {
     let mut r = String::new();
     let c = Config::default();
     let _ = writeln!(r, "# Reproduction of the paper's case studies\n");
@@ -479,10 +642,18 @@ fn report(plan: &Plan, digests: &BTreeMap<String, CaseDigest>, feel: Option<&Fee
         c.scenario.steps,
         plan.bcd_iterations
     );
-    let names = [("fig3_s1", "Fig 3"), ("fig7_s2", "Fig 7"), ("fig8_s1_rain", "Fig 8")];
+    let names = [
+        ("fig3_s1", "Fig 3"),
+        ("fig7_s2", "Fig 7"),
+        ("fig8_s1_rain", "Fig 8"),
+    ];
     for (name, fig) in names {
         let Some(d) = digests.get(name) else { continue };
-        let _ = writeln!(r, "## {fig}: vehicles' states and actions, sum rate ({})\n", d.title);
+        let _ = writeln!(
+            r,
+            "## {fig}: vehicles' states and actions, sum rate ({})\n",
+            d.title
+        );
         let _ = writeln!(r, "![trajectories]({name}/motion_rsma/trajectories.png)\n");
         let _ = writeln!(
             r,
@@ -509,7 +680,11 @@ fn report(plan: &Plan, digests: &BTreeMap<String, CaseDigest>, feel: Option<&Fee
         }
         let get = |s: SchemeName| d.schemes.get(&s);
         let before = |s| get(s).and_then(|x| x.mean_sum_rate_before_bps);
-        let claim = match (before(SchemeName::Rsma), before(SchemeName::Mulp), before(SchemeName::Noma)) {
+        let claim = match (
+            before(SchemeName::Rsma),
+            before(SchemeName::Mulp),
+            before(SchemeName::Noma),
+        ) {
             (Some(a), Some(b), Some(n)) => Some(a >= b && a >= n && n <= b),
             _ => None,
         };
@@ -524,22 +699,73 @@ fn report(plan: &Plan, digests: &BTreeMap<String, CaseDigest>, feel: Option<&Fee
 
     // Tables III and IV.
     for (name, table, paper) in [
-        ("fig3_s1", "Table III (S1)", [[-0.0393, 14.2120, -0.2881, 0.0003], [0.0061, 0.1843, 0.0036, 0.0025]]),
-        ("fig7_s2", "Table IV (S2)", [[0.0126, 14.2191, -0.2865, 0.0001], [0.0068, 0.1823, 0.0033, 0.0040]]),
+        (
+            "fig3_s1",
+            "Table III (S1)",
+            [
+                [-0.0393, 14.2120, -0.2881, 0.0003],
+                [0.0061, 0.1843, 0.0036, 0.0025],
+            ],
+        ),
+        (
+            "fig7_s2",
+            "Table IV (S2)",
+            [
+                [0.0126, 14.2191, -0.2865, 0.0001],
+                [0.0068, 0.1823, 0.0033, 0.0040],
+            ],
+        ),
     ] {
         let Some(d) = digests.get(name) else { continue };
-        let _ = writeln!(r, "## {table}: mean and variance of the motion states, Upsilon of eq 32\n");
-        let _ = writeln!(r, "| scheme | row | heading | velocity | acceleration | steering |");
+        let _ = writeln!(
+            r,
+            "## {table}: mean and variance of the motion states, Upsilon of eq 32\n"
+        );
+        let _ = writeln!(
+            r,
+            "| scheme | row | heading | velocity | acceleration | steering |"
+        );
         let _ = writeln!(r, "|---|---|---|---|---|---|");
-        let _ = writeln!(r, "| paper, RSMA | mean | {} | {} | {} | {} |", paper[0][0], paper[0][1], paper[0][2], paper[0][3]);
-        let _ = writeln!(r, "| paper, RSMA | variance | {} | {} | {} | {} |", paper[1][0], paper[1][1], paper[1][2], paper[1][3]);
+        let _ = writeln!(
+            r,
+            "| paper, RSMA | mean | {} | {} | {} | {} |",
+            paper[0][0], paper[0][1], paper[0][2], paper[0][3]
+        );
+        let _ = writeln!(
+            r,
+            "| paper, RSMA | variance | {} | {} | {} | {} |",
+            paper[1][0], paper[1][1], paper[1][2], paper[1][3]
+        );
         let rs = d.schemes.get(&SchemeName::Rsma);
         for (s, x) in &d.schemes {
             let m = x.motion;
-            let _ = writeln!(r, "| {} | mean | {:.4} | {:.4} | {:.4} | {:.4} |", s.label(), m[0].0, m[1].0, m[2].0, m[3].0);
-            let _ = writeln!(r, "| {} | variance | {:.4} | {:.4} | {:.4} | {:.4} |", s.label(), m[0].1, m[1].1, m[2].1, m[3].1);
+            let _ = writeln!(
+                r,
+                "| {} | mean | {:.4} | {:.4} | {:.4} | {:.4} |",
+                s.label(),
+                m[0].0,
+                m[1].0,
+                m[2].0,
+                m[3].0
+            );
+            let _ = writeln!(
+                r,
+                "| {} | variance | {:.4} | {:.4} | {:.4} | {:.4} |",
+                s.label(),
+                m[0].1,
+                m[1].1,
+                m[2].1,
+                m[3].1
+            );
             if let (Some(rs), true) = (rs, *s != SchemeName::Rsma) {
-                let u: Vec<String> = (0..4).map(|i| format!("{:.4}", rsma_platoon::stats::upsilon(m[i].1, rs.motion[i].1))).collect();
+                let u: Vec<String> = (0..4)
+                    .map(|i| {
+                        format!(
+                            "{:.4}",
+                            rsma_platoon::stats::upsilon(m[i].1, rs.motion[i].1)
+                        )
+                    })
+                    .collect();
                 let _ = writeln!(r, "| {} | Upsilon | {} |", s.label(), u.join(" | "));
             }
         }
@@ -556,7 +782,10 @@ fn report(plan: &Plan, digests: &BTreeMap<String, CaseDigest>, feel: Option<&Fee
     let _ = writeln!(r, "## Fig 4: FEEL accuracy and loss against time (S1)\n");
     match feel {
         Some(fc) => {
-            let _ = writeln!(r, "![accuracy](fig4_feel/feel_accuracy.png)\n\n![loss](fig4_feel/feel_loss.png)\n");
+            let _ = writeln!(
+                r,
+                "![accuracy](fig4_feel/feel_accuracy.png)\n\n![loss](fig4_feel/feel_loss.png)\n"
+            );
             let _ = writeln!(r, "| scheme | downlink latency [s] | round time [s] | time for {} rounds [s] | final test accuracy |", fc.rounds.len());
             let _ = writeln!(r, "|---|---|---|---|---|");
             for (s, rt) in &fc.round_time_s {
@@ -571,7 +800,11 @@ fn report(plan: &Plan, digests: &BTreeMap<String, CaseDigest>, feel: Option<&Fee
                 );
             }
             let rt = |s| fc.round_time_s.get(&s).copied().flatten();
-            let holds = match (rt(SchemeName::Rsma), rt(SchemeName::Mulp), rt(SchemeName::Noma)) {
+            let holds = match (
+                rt(SchemeName::Rsma),
+                rt(SchemeName::Mulp),
+                rt(SchemeName::Noma),
+            ) {
                 (Some(a), Some(b), Some(n)) => Some(a <= b && b <= n),
                 _ => None,
             };
@@ -585,16 +818,32 @@ fn report(plan: &Plan, digests: &BTreeMap<String, CaseDigest>, feel: Option<&Fee
             );
         }
         None => {
-            let _ = writeln!(r, "Not run: no MNIST data (run `scripts/fetch-data`, or pass `--data DIR`).\n");
+            let _ = writeln!(
+                r,
+                "Not run: no MNIST data (run `scripts/fetch-data`, or pass `--data DIR`).\n"
+            );
         }
     }
 
     // Fig 5.
-    let _ = writeln!(r, "## Fig 5: execution time\n\n![execution time](fig5_execution_time/execution_time.png)\n");
-    let _ = writeln!(r, "| case | RSMA [s] | MU-LP [s] | NOMA [s] |\n|---|---|---|---|");
+    let _ = writeln!(
+        r,
+        "## Fig 5: execution time\n\n![execution time](fig5_execution_time/execution_time.png)\n"
+    );
+    let _ = writeln!(
+        r,
+        "| case | RSMA [s] | MU-LP [s] | NOMA [s] |\n|---|---|---|---|"
+    );
     for d in digests.values() {
         let w = |s| f(d.schemes.get(&s).map(|x| x.wall_seconds), 2);
-        let _ = writeln!(r, "| {} | {} | {} | {} |", d.title, w(SchemeName::Rsma), w(SchemeName::Mulp), w(SchemeName::Noma));
+        let _ = writeln!(
+            r,
+            "| {} | {} | {} | {} |",
+            d.title,
+            w(SchemeName::Rsma),
+            w(SchemeName::Mulp),
+            w(SchemeName::Noma)
+        );
     }
     let _ = writeln!(
         r,
@@ -604,7 +853,10 @@ fn report(plan: &Plan, digests: &BTreeMap<String, CaseDigest>, feel: Option<&Fee
     );
 
     // Fig 6.
-    let _ = writeln!(r, "## Fig 6: FEEL downlink latency against platoon size and transmit power\n");
+    let _ = writeln!(
+        r,
+        "## Fig 6: FEEL downlink latency against platoon size and transmit power\n"
+    );
     let _ = writeln!(
         r,
         "Downlink-only on the stand-alone S1 trajectory of each platoon size (data `fig6_latency/fig6.csv`). \
@@ -634,9 +886,20 @@ fn report(plan: &Plan, digests: &BTreeMap<String, CaseDigest>, feel: Option<&Fee
     }
     let (mut rs_le_mu, mut mu_le_no, mut n) = (0, 0, 0);
     for (csit, k, p) in rows {
-        let (a, b, d) = (lat(k, p, csit, SchemeName::Rsma), lat(k, p, csit, SchemeName::Mulp), lat(k, p, csit, SchemeName::Noma));
+        let (a, b, d) = (
+            lat(k, p, csit, SchemeName::Rsma),
+            lat(k, p, csit, SchemeName::Mulp),
+            lat(k, p, csit, SchemeName::Noma),
+        );
         let never = |x: Option<f64>| x.map_or("never".to_string(), |v| format!("{v:.2}"));
-        let _ = writeln!(r, "| {csit} | {} | {p} | {} | {} | {} |", k - 1, never(a), never(b), never(d));
+        let _ = writeln!(
+            r,
+            "| {csit} | {} | {p} | {} | {} | {} |",
+            k - 1,
+            never(a),
+            never(b),
+            never(d)
+        );
         n += 1;
         let le = |x: Option<f64>, y: Option<f64>| match (x, y) {
             (Some(x), Some(y)) => x <= y + 1e-9,
@@ -662,7 +925,15 @@ fn report(plan: &Plan, digests: &BTreeMap<String, CaseDigest>, feel: Option<&Fee
         let _ = writeln!(r, "| scheme | BCD proposals (accepted) | SCA iterations, slot 0 | NMPC solver iterations, step 0 |\n|---|---|---|---|");
         for (s, x) in &d.schemes {
             let acc = x.bcd.iter().filter(|i| i.accepted).count();
-            let _ = writeln!(r, "| {} | {} ({}) | {} | {} |", s.label(), x.bcd.len() - 1, acc - 1, x.sca_log.len(), x.mpc_log.len());
+            let _ = writeln!(
+                r,
+                "| {} | {} ({}) | {} | {} |",
+                s.label(),
+                x.bcd.len() - 1,
+                acc - 1,
+                x.sca_log.len(),
+                x.mpc_log.len()
+            );
         }
         let _ = writeln!(
             r,
