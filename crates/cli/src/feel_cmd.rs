@@ -221,7 +221,11 @@ fn train(args: TrainArgs) -> anyhow::Result<()> {
     {
         let stop = stop.clone();
         // A second Ctrl-C is not special: the run stops after the round in progress anyway.
-        let _ = ctrlc_handler(move || stop.store(true, Ordering::SeqCst));
+        let _ = ctrlc_handler(move || {
+            if !stop.swap(true, Ordering::SeqCst) {
+                eprintln!("\nfeel: stopping after the round in progress (it will be checkpointed)");
+            }
+        });
     }
     let opts = RunOptions {
         rounds: args.rounds,

@@ -205,16 +205,17 @@ pub fn run(
         }
         row.elapsed_s = elapsed0 + t0.elapsed().as_secs_f64();
         rows.push(row);
-        let stopping = stop.load(Ordering::SeqCst);
-        if n % opts.checkpoint_every == 0 || last || stopping {
-            save(&trainer, &rows, elapsed0 + t0.elapsed().as_secs_f64())?;
-        }
         on_round(Progress {
             round: n,
             rounds: opts.rounds,
             row: rows.last().expect("pushed"),
             last_test_acc: last_test,
         });
+        // Checked after the callback, so a stop requested during round n stops after round n.
+        let stopping = stop.load(Ordering::SeqCst);
+        if n % opts.checkpoint_every == 0 || last || stopping {
+            save(&trainer, &rows, elapsed0 + t0.elapsed().as_secs_f64())?;
+        }
         if stopping && !last {
             interrupted = true;
             break;

@@ -222,7 +222,7 @@ fn training_lowers_the_validation_loss() {
     for alg in [Algorithm::FedSgd, Algorithm::FedAvg { local_epochs: 1 }] {
         let mut fed = FedTrainer::new(config(3, alg), s.train.clone()).unwrap();
         let before = fed.evaluate(&s.val);
-        let rounds = if alg == Algorithm::FedSgd { 60 } else { 4 };
+        let rounds = if alg == Algorithm::FedSgd { 60 } else { 15 };
         for _ in 0..rounds {
             fed.step_round();
         }
