@@ -75,8 +75,13 @@ struct Messages(ProgressBar);
 
 impl RunProgress for Messages {
     fn message(&self, text: &str) {
-        self.0.set_message(text.to_string());
-        self.0.println(text);
+        // Not a terminal (nohup, CI, a batch job): plain lines on stderr instead of a spinner.
+        if self.0.is_hidden() {
+            eprintln!("{text}");
+        } else {
+            self.0.set_message(text.to_string());
+            self.0.println(text);
+        }
     }
 }
 
@@ -155,19 +160,29 @@ pub fn reproduce(args: ReproduceArgs) -> anyhow::Result<()> {
 
 struct Bar(ProgressBar);
 
+impl Bar {
+    fn println(&self, text: String) {
+        if self.0.is_hidden() {
+            eprintln!("{text}");
+        } else {
+            self.0.println(text);
+        }
+    }
+}
+
 impl SweepProgress for Bar {
     fn start(&self, total: usize, already_done: usize) {
         self.0.set_length(total as u64);
         self.0.set_position(already_done as u64);
         if already_done > 0 {
-            self.0.println(format!(
+            self.println(format!(
                 "resuming: {already_done} of {total} points already done"
             ));
         }
     }
     fn finished(&self, point: &Point, ok: bool) {
         if !ok {
-            self.0.println(format!(
+            self.println(format!(
                 "point {} ({}) failed; see its file",
                 point.id,
                 point.label()

@@ -163,8 +163,8 @@ impl Plan {
         if quick {
             Plan {
                 quick,
-                feel_rounds: 60,
-                feel_eval_every: 5,
+                feel_rounds: 40,
+                feel_eval_every: 10,
                 sizes: vec![2, 4, 6, 8],
                 powers_dbm: vec![15.0, 25.0, 35.0],
                 bcd_iterations: 3,
@@ -173,7 +173,7 @@ impl Plan {
             Plan {
                 quick,
                 feel_rounds: 400,
-                feel_eval_every: 10,
+                feel_eval_every: 20,
                 sizes: (2..=10).collect(),
                 powers_dbm: vec![10.0, 15.0, 20.0, 25.0, 30.0, 35.0],
                 bcd_iterations: 5,
@@ -302,7 +302,35 @@ pub fn reproduce(
     let points = latency_sweep(&plan, &base, model_bits, &store, progress)?;
     write_fig6(&points, &plan, out)?;
     write_fig5(&digests, out)?;
-    write_convergence(&digests["fig3_s1"], out)?;
+    // Fig 11 needs the objective per solver iteration, which only the IPOPT backend reports:
+    // one NMPC step of S1 solved by IPOPT (the closed loops above use OpEn).
+    let mpc_log: Vec<f64> = match store.get::<Vec<f64>>("fig11_mpc")? {
+        Some(v) => v,
+        None => {
+            let (scenario, _) =
+                run::platoon_setup(&base).map_err(|e| unit_err("fig11")(e.to_string()))?;
+            let settings = rsma_platoon::Settings::builder()
+                .backend(rsma_platoon::Backend::Ipopt)
+                .reproducible()
+                .build()
+                .map_err(|e| unit_err("fig11")(e.to_string()))?;
+            let r = rsma_platoon::simulate(&scenario.with_steps(1), &settings, None)
+                .map_err(|e| unit_err("fig11")(e.to_string()))?;
+            let v = r
+                .steps
+                .first()
+                .map_or(vec![], |s| s.objective_per_iteration.clone());
+            store.put("fig11_mpc", &v)?;
+            v
+        }
+    };
+    let mut s1 = digests["fig3_s1"].clone();
+    for d in s1.schemes.values_mut() {
+        if d.mpc_log.is_empty() {
+            d.mpc_log = mpc_log.clone();
+        }
+    }
+    write_convergence(&s1, out)?;
     let report = report(&plan, &digests, feel_curves.as_ref(), &points, model_bits);
     Ok(write_file(&out.join("report.md"), report)?)
 }

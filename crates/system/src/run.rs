@@ -42,7 +42,10 @@ pub fn platoon_setup(config: &Config) -> Result<(pl::Scenario, pl::Settings), Sy
         Weather::Rain => pl::Weather::Rain,
     });
     scenario.steps = config.scenario.steps;
-    Ok((scenario, pl::Settings::default()))
+    // Reproducible from the configuration alone: no wall-clock limit on the NMPC solves (the
+    // default real-time limit would make results depend on the machine's load).
+    let settings = pl::Settings::builder().reproducible().build()?;
+    Ok((scenario, settings))
 }
 
 fn scheme_of(s: SchemeName) -> dl::Scheme {
