@@ -496,7 +496,13 @@ fn output_paths(stem: &Path) -> Result<(PathBuf, PathBuf), PlotError> {
             source,
         })?;
     }
-    Ok((stem.with_extension("png"), stem.with_extension("svg")))
+    // Appended, not `with_extension`: a stem such as "latency_eps-0.05" has no extension.
+    let with = |ext: &str| {
+        let mut s = stem.as_os_str().to_owned();
+        s.push(ext);
+        PathBuf::from(s)
+    };
+    Ok((with(".png"), with(".svg")))
 }
 
 /// Data range with a relative margin; a degenerate range is widened so that plotters
@@ -561,6 +567,21 @@ mod tests {
         let (_, yr) = chart.ranges().expect("ranges");
         assert!(yr.start > 0.0 && yr.start < 1e-3 && yr.end > 1.0);
         chart.save(&tmp("log")).expect("log chart renders");
+    }
+
+    #[test]
+    fn a_dot_in_the_stem_is_kept() {
+        let chart =
+            LineChart::new("eps", "x", "y").series(Series::new("a", vec![(0.0, 1.0), (1.0, 2.0)]));
+        let paths = chart.save(&tmp("fixed-0.05")).expect("renders");
+        assert!(
+            paths[0].to_string_lossy().ends_with("fixed-0.05.png"),
+            "{paths:?}"
+        );
+        assert!(
+            paths[1].to_string_lossy().ends_with("fixed-0.05.svg"),
+            "{paths:?}"
+        );
     }
 
     #[test]

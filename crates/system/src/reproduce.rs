@@ -331,6 +331,8 @@ pub fn reproduce(
         }
     }
     write_convergence(&s1, out)?;
+    let mut digests = digests;
+    digests.insert("fig3_s1".into(), s1);
     let report = report(&plan, &digests, feel_curves.as_ref(), &points, model_bits);
     Ok(write_file(&out.join("report.md"), report)?)
 }
@@ -950,7 +952,7 @@ fn report(
     if let Some(d) = digests.get("fig3_s1") {
         let _ = writeln!(r, "## Figs 9-11: convergence (S1)\n");
         let _ = writeln!(r, "![bcd](fig9_11_convergence/fig9a_bcd_objective.png)\n\n![sca](fig9_11_convergence/fig10a_sca_objective.png)\n\n![mpc](fig9_11_convergence/fig11a_mpc_objective.png)\n");
-        let _ = writeln!(r, "| scheme | BCD proposals (accepted) | SCA iterations, slot 0 | NMPC solver iterations, step 0 |\n|---|---|---|---|");
+        let _ = writeln!(r, "| scheme | BCD proposals (accepted) | SCA iterations, slot 0 | NMPC solver iterations, step 0 (IPOPT) |\n|---|---|---|---|");
         for (s, x) in &d.schemes {
             let acc = x.bcd.iter().filter(|i| i.accepted).count();
             let _ = writeln!(
