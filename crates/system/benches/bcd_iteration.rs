@@ -28,7 +28,9 @@ fn bench(c: &mut Criterion) {
         let (_, dv) = downlink.solve(&pv.trajectory).expect("downlink");
         group.bench_function(format!("rsma_K{vehicles}"), |b| {
             b.iter(|| {
-                let (_, pv) = platoon.solve(Some(&dv.comm_weights)).expect("platoon block");
+                let (_, pv) = platoon
+                    .solve(Some(&dv.comm_weights))
+                    .expect("platoon block");
                 downlink.solve(&pv.trajectory).expect("downlink block")
             })
         });
