@@ -41,3 +41,26 @@ impl DownlinkError {
         }
     }
 }
+
+impl DownlinkError {
+    /// The same error with `prefix` put before its field name (e.g. `slots[3].`), so that an
+    /// error inside a nested object names the full path; other errors are unchanged.
+    pub fn with_field_prefix(self, prefix: &str) -> DownlinkError {
+        match self {
+            DownlinkError::InvalidField { field, reason } => DownlinkError::InvalidField {
+                field: format!("{prefix}{field}"),
+                reason,
+            },
+            DownlinkError::Dimension {
+                field,
+                expected,
+                got,
+            } => DownlinkError::Dimension {
+                field: format!("{prefix}{field}"),
+                expected,
+                got,
+            },
+            other => other,
+        }
+    }
+}

@@ -158,22 +158,7 @@ pub fn slot_from_value(
 }
 
 fn with_prefix(e: DownlinkError, prefix: &str) -> DownlinkError {
-    match e {
-        DownlinkError::InvalidField { field, reason } => DownlinkError::InvalidField {
-            field: format!("{prefix}{field}"),
-            reason,
-        },
-        DownlinkError::Dimension {
-            field,
-            expected,
-            got,
-        } => DownlinkError::Dimension {
-            field: format!("{prefix}{field}"),
-            expected,
-            got,
-        },
-        other => other,
-    }
+    e.with_field_prefix(prefix)
 }
 
 fn missing(prefix: &str, name: &str) -> DownlinkError {

@@ -258,22 +258,7 @@ pub fn solve_latency_with(
 }
 
 fn prefix_err(e: DownlinkError, t: usize) -> DownlinkError {
-    match e {
-        DownlinkError::InvalidField { field, reason } => DownlinkError::InvalidField {
-            field: format!("slots[{t}].{field}"),
-            reason,
-        },
-        DownlinkError::Dimension {
-            field,
-            expected,
-            got,
-        } => DownlinkError::Dimension {
-            field: format!("slots[{t}].{field}"),
-            expected,
-            got,
-        },
-        other => other,
-    }
+    e.with_field_prefix(&format!("slots[{t}]."))
 }
 
 /// Direct solve of the joint problem (22) by brute force over the delivery slot n, for
