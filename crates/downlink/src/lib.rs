@@ -19,6 +19,7 @@
 //! Units: the API takes physical units (Hz, dBm, dBm/Hz, bit/s, channel amplitudes); the
 //! solver works on the normalised problem ([`problem::NormalizedProblem`]).
 
+mod basis;
 pub mod channel;
 pub mod csit;
 pub mod error;
@@ -39,7 +40,7 @@ pub use latency::{solve_latency, LatencySolution};
 pub use problem::{Scheme, SlotProblem};
 pub use rates::Precoders;
 pub use sca::IterationLog;
-pub use settings::SolverSettings;
+pub use settings::{RateCone, SolverSettings};
 pub use slot::{solve_slot, solve_slot_with_starts, SlotSolution};
 
 /// Complex number type used throughout.

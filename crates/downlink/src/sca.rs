@@ -22,11 +22,12 @@ use clarabel::solver::{
 };
 use num_complex::Complex64 as C;
 
+use crate::basis::Basis;
 use crate::error::DownlinkError;
 use crate::linalg::{dot_h, norm2};
 use crate::problem::{NormalizedProblem, Scheme};
 use crate::rates::noma_order;
-use crate::settings::SolverSettings;
+use crate::settings::{RateCone, SolverSettings};
 
 const BIG: f64 = 1e3;
 const LN2: f64 = std::f64::consts::LN_2;
@@ -54,17 +55,17 @@ pub(crate) struct Link {
 pub(crate) struct Structure {
     pub scheme: Scheme,
     pub k: usize,
-    pub m: usize,
     pub n_streams: usize,
     pub links: Vec<Link>,
     /// NOMA decoding order.
     pub order: Option<Vec<usize>>,
+    /// Coordinates of the precoders in the subproblem (q_s = T x_s, see `basis`).
+    pub basis: Basis,
 }
 
 impl Structure {
     pub fn new(np: &NormalizedProblem) -> Self {
         let k = np.k();
-        let m = np.m;
         match np.scheme {
             Scheme::Rsma | Scheme::Mulp => {
                 let mut links = Vec::with_capacity(2 * k);
@@ -92,10 +93,10 @@ impl Structure {
                 Structure {
                     scheme: np.scheme,
                     k,
-                    m,
                     n_streams: k + 1,
                     links,
                     order: None,
+                    basis: Basis::new(&np.g),
                 }
             }
             Scheme::Noma => {
@@ -116,10 +117,10 @@ impl Structure {
                 Structure {
                     scheme: np.scheme,
                     k,
-                    m,
                     n_streams: k,
                     links,
                     order: Some(order),
+                    basis: Basis::new(&np.g),
                 }
             }
         }
@@ -136,10 +137,10 @@ impl Structure {
         }
     }
     fn stream_base(&self, s: usize) -> usize {
-        1 + self.n_split() + s * (1 + 2 * self.m)
+        1 + self.n_split() + s * (1 + 2 * self.basis.r)
     }
     fn link_base(&self, l: usize) -> usize {
-        1 + self.n_split() + self.n_streams * (1 + 2 * self.m) + 3 * l
+        1 + self.n_split() + self.n_streams * (1 + 2 * self.basis.r) + 2 * l
     }
     fn n_vars(&self) -> usize {
         self.link_base(self.links.len())
@@ -150,6 +151,19 @@ impl Structure {
             Scheme::Noma => u,
             _ => 1 + u,
         }
+    }
+
+    /// Precoders from the subproblem's variables (stream s: q_s = amp_s T x_s).
+    fn precoders_from(&self, x: &[f64], amp: &[f64]) -> Vec<Vec<C>> {
+        (0..self.n_streams)
+            .map(|sidx| {
+                let base = self.stream_base(sidx) + 1;
+                let xs: Vec<C> = (0..self.basis.r)
+                    .map(|a| C::new(x[base + 2 * a], x[base + 2 * a + 1]) * amp[sidx])
+                    .collect();
+                self.basis.to_precoder(&xs)
+            })
+            .collect()
     }
 }
 
@@ -263,8 +277,8 @@ fn build(
     phase: Phase,
     penalty: &[f64],
     margin: f64,
+    rate_cone: RateCone,
 ) -> ConicData {
-    let m = st.m;
     let k = st.k;
     let n = st.n_vars();
     let amp: Vec<f64> = q.iter().map(|v| norm2(v).sqrt().max(AMP_FLOOR)).collect();
@@ -282,8 +296,7 @@ fn build(
     let xr = |s: usize, a: usize| st.stream_base(s) + 1 + 2 * a;
     let xim = |s: usize, a: usize| st.stream_base(s) + 2 + 2 * a;
     let alpha = |l: usize| st.link_base(l);
-    let theta = |l: usize| st.link_base(l) + 1;
-    let yv = |l: usize| st.link_base(l) + 2;
+    let yv = |l: usize| st.link_base(l) + 1;
 
     // ---- nonnegative rows: b - A v >= 0 ----
     let p2 = phase == Phase::Objective;
@@ -305,26 +318,34 @@ fn build(
     for s in 0..st.n_streams {
         t.push(r, pi(s), 1.0);
     }
-    // first-order bounds (28-29): th - (S/v)(2 Re(w^H x) - y) <= 1/v
-    for (l, (link, val)) in st.links.iter().zip(&vals).enumerate() {
-        let s_n = val.sinr;
-        let v_n = 1.0 + s_n;
-        let r = t.row(1.0 / v_n);
-        t.push(r, theta(l), 1.0);
-        let u2 = val.signal.norm_sqr();
-        let coef = s_n / v_n;
-        let g = &np.g[link.user];
-        for a in 0..m {
-            let w = if u2 > 0.0 && s_n > 1e-14 {
-                g[a] * val.signal * (amp[link.stream] / u2)
-            } else {
-                C::new(0.0, 0.0)
-            };
-            t.push(r, xr(link.stream, a), -2.0 * coef * w.re);
-            t.push(r, xim(link.stream, a), -2.0 * coef * w.im);
-        }
-        t.push(r, yv(l), coef);
-    }
+    // first-order bounds (28-29): th <= 1/v + (S/v)(2 Re(w^H x) - y). theta appears only here
+    // and in its rate cone, so it is not a variable: the cone takes this affine bound directly
+    // (th is at its bound at any optimum, as a larger theta only loosens the cone).
+    let first_order: Vec<(f64, Vec<(usize, f64)>)> = st
+        .links
+        .iter()
+        .zip(&vals)
+        .enumerate()
+        .map(|(l, (link, val))| {
+            let s_n = val.sinr;
+            let v_n = 1.0 + s_n;
+            let u2 = val.signal.norm_sqr();
+            let coef = s_n / v_n;
+            let mut terms = Vec::new();
+            for (a, gh) in st.basis.ghat_entries(link.user) {
+                let w = if u2 > 0.0 && s_n > 1e-14 {
+                    gh * val.signal * (amp[link.stream] / u2)
+                } else {
+                    C::new(0.0, 0.0)
+                };
+                // entries of A in s = b - A v
+                terms.push((xr(link.stream, a), -2.0 * coef * w.re));
+                terms.push((xim(link.stream, a), -2.0 * coef * w.im));
+            }
+            terms.push((yv(l), coef));
+            (1.0 / v_n, terms)
+        })
+        .collect();
     // rate rows (19b, 19d / 23a, 26a)
     match st.scheme {
         Scheme::Rsma | Scheme::Mulp => {
@@ -372,19 +393,26 @@ fn build(
     let n_nonneg = t.b.len();
     cones.push(SupportedConeT::NonnegativeConeT(n_nonneg));
 
-    // ---- stream powers: pi_s >= a_s^2 ||x_s||^2 ----
+    // ---- stream powers: pi_s >= a_s^2 ||R x_s||^2 (= ||q_s||^2) ----
+    let rdim = st.basis.r;
     for s in 0..st.n_streams {
         let r0 = t.row(1.0);
         t.push(r0, pi(s), -1.0);
         let r1 = t.row(-1.0);
         t.push(r1, pi(s), -1.0);
-        for a in 0..m {
-            let r = t.row(0.0);
-            t.push(r, xr(s, a), -2.0 * amp[s]);
-            let r = t.row(0.0);
-            t.push(r, xim(s, a), -2.0 * amp[s]);
+        for j in 0..rdim {
+            // (R x)_j = sum_a R_ja x_a, real and imaginary parts
+            let rre = t.row(0.0);
+            let rim = t.row(0.0);
+            for (a, rja) in st.basis.metric_row(j) {
+                let c = -2.0 * amp[s];
+                t.push(rre, xr(s, a), c * rja.re);
+                t.push(rre, xim(s, a), -c * rja.im);
+                t.push(rim, xim(s, a), c * rja.re);
+                t.push(rim, xr(s, a), c * rja.im);
+            }
         }
-        cones.push(SupportedConeT::SecondOrderConeT(2 + 2 * m));
+        cones.push(SupportedConeT::SecondOrderConeT(2 + 2 * rdim));
     }
 
     // ---- interference (25b/26d): y - e sum_E pi - 1/xi >= sum_I |c g^H x_i|^2 ----
@@ -419,31 +447,55 @@ fn build(
                 t.push(r, yv(pl), ratio);
             }
         }
-        let g = &np.g[link.user];
+        let gh = st.basis.ghat_entries(link.user);
         for &i in &inters {
             let c = 2.0 * amp[i] / val.xi.sqrt();
             let rre = t.row(0.0);
             let rim = t.row(0.0);
-            for a in 0..m {
+            for &(a, g) in &gh {
                 // conj(g) x = (gr xr + gi xi) + j (gr xi - gi xr)
-                t.push(rre, xr(i, a), -c * g[a].re);
-                t.push(rre, xim(i, a), -c * g[a].im);
-                t.push(rim, xim(i, a), -c * g[a].re);
-                t.push(rim, xr(i, a), c * g[a].im);
+                t.push(rre, xr(i, a), -c * g.re);
+                t.push(rre, xim(i, a), -c * g.im);
+                t.push(rim, xim(i, a), -c * g.re);
+                t.push(rim, xr(i, a), c * g.im);
             }
         }
         cones.push(SupportedConeT::SecondOrderConeT(2 + 2 * inters.len()));
     }
 
-    // ---- exponential cones (24a/26b): th >= exp(ln2 (alpha - log2 v)) ----
-    for (l, val) in vals.iter().enumerate() {
-        let lv = (1.0 + val.sinr).log2();
-        let r = t.row(-LN2 * lv);
-        t.push(r, alpha(l), -LN2);
-        t.row(1.0);
-        let r = t.row(0.0);
-        t.push(r, theta(l), -1.0);
-        cones.push(SupportedConeT::ExponentialConeT());
+    // ---- rate cones: theta >= 2^alpha (24a/26b), theta = v th replaced by its bound ----
+    for (l, (val, (b0, terms))) in vals.iter().zip(&first_order).enumerate() {
+        let ln_v = (1.0 + val.sinr).ln();
+        match rate_cone {
+            RateCone::Exponential => {
+                // th >= exp(ln2 alpha - ln v), exactly 24a/26b in the scaled variables
+                let r = t.row(-ln_v);
+                t.push(r, alpha(l), -LN2);
+                t.row(1.0);
+                let r = t.row(*b0);
+                for &(c, v) in terms {
+                    t.push(r, c, v);
+                }
+                cones.push(SupportedConeT::ExponentialConeT());
+            }
+            RateCone::SecondOrder => {
+                // ln(v th) >= ln v + 1 - 1/th (tight at th = 1), so
+                // th * w >= 1 with w = 1 + ln v - ln2 alpha, a rotated SOC:
+                // ||(th - w, 2)|| <= th + w
+                let r = t.row(b0 + 1.0 + ln_v);
+                for &(c, v) in terms {
+                    t.push(r, c, v);
+                }
+                t.push(r, alpha(l), LN2);
+                let r = t.row(b0 - 1.0 - ln_v);
+                for &(c, v) in terms {
+                    t.push(r, c, v);
+                }
+                t.push(r, alpha(l), -LN2);
+                t.row(2.0);
+                cones.push(SupportedConeT::SecondOrderConeT(3));
+            }
+        }
     }
 
     let mrows = t.b.len();
@@ -498,6 +550,7 @@ fn conic_settings(s: &SolverSettings) -> DefaultSettings<f64> {
         .tol_feas(s.conic_tolerance)
         .iterative_refinement_max_iter(s.conic_refinement_max_iter)
         .iterative_refinement_reltol(s.conic_refinement_reltol)
+        .equilibrate_enable(s.conic_equilibrate)
         .build()
         .expect("static Clarabel settings are valid")
 }
@@ -515,7 +568,7 @@ pub(crate) fn run(
     start: Vec<Vec<C>>,
     penalty: &[f64],
     settings: &SolverSettings,
-    cache: &mut Option<DefaultSolver<f64>>,
+    cache: &mut SolverCache,
 ) -> Result<ScaRun, DownlinkError> {
     run_inner(st, np, start, penalty, settings, false, cache)
 }
@@ -523,7 +576,23 @@ pub(crate) fn run(
 /// A Clarabel solver kept between SCA runs of one structure (same sparsity pattern) to skip
 /// the setup. `solve_slot` uses a fresh one per start so that its results do not depend on the
 /// start order or the thread count; the latency planner keeps one along each run of slots.
-pub(crate) type SolverCache = Option<DefaultSolver<f64>>;
+pub(crate) type SolverCache = Option<CachedSolver>;
+
+/// A set-up Clarabel solver and the sparsity pattern (column pointers, row indices) of the
+/// constraint matrix it was set up with: `update_A` is only valid for the same pattern, which
+/// changes with the basis kind or rank of the channels (or the NOMA order) between slots.
+pub(crate) struct CachedSolver {
+    colptr: Vec<usize>,
+    rowval: Vec<usize>,
+    n_rows: usize,
+    solver: DefaultSolver<f64>,
+}
+
+impl CachedSolver {
+    fn fits(&self, a: &CscMatrix<f64>) -> bool {
+        self.n_rows == a.m && self.colptr == a.colptr && self.rowval == a.rowval
+    }
+}
 
 fn run_inner(
     st: &Structure,
@@ -532,10 +601,11 @@ fn run_inner(
     penalty: &[f64],
     settings: &SolverSettings,
     stop_at_feasible: bool,
-    solver: &mut Option<DefaultSolver<f64>>,
+    solver: &mut SolverCache,
 ) -> Result<ScaRun, DownlinkError> {
     let margin = settings.demand_margin;
-    let mut q = start;
+    // Components outside range(H) only cost power: drop them (never lowers a rate).
+    let mut q: Vec<Vec<C>> = start.iter().map(|v| st.basis.project(v)).collect();
     // Power budget: scale a start that exceeds it (starts are built to use it exactly).
     let total: f64 = q.iter().map(|v| norm2(v)).sum();
     if total > 1.0 {
@@ -558,8 +628,8 @@ fn run_inner(
     let mut iterations = 0;
     let mut failure = None;
     for it in 0..settings.max_sca_iterations {
-        let data = build(st, np, &q, phase, penalty, margin);
-        let need_new = solver.is_none();
+        let data = build(st, np, &q, phase, penalty, margin, settings.rate_cone);
+        let need_new = !solver.as_ref().is_some_and(|c| c.fits(&data.a));
         if need_new {
             let p = CscMatrix::<f64>::zeros((data.q.len(), data.q.len()));
             let s = DefaultSolver::new(
@@ -571,14 +641,19 @@ fn run_inner(
                 conic_settings(settings),
             )
             .map_err(|e| DownlinkError::Solver(e.to_string()))?;
-            *solver = Some(s);
-        } else if let Some(s) = solver.as_mut() {
+            *solver = Some(CachedSolver {
+                colptr: data.a.colptr.clone(),
+                rowval: data.a.rowval.clone(),
+                n_rows: data.a.m,
+                solver: s,
+            });
+        } else if let Some(s) = solver.as_mut().map(|c| &mut c.solver) {
             s.update_q(&data.q)
                 .and_then(|_| s.update_A(&data.a))
                 .and_then(|_| s.update_b(&data.b))
                 .map_err(|e| DownlinkError::Solver(format!("data update: {e:?}")))?;
         }
-        let s = solver.as_mut().expect("solver set above");
+        let s = &mut solver.as_mut().expect("solver set above").solver;
         s.solve();
         let status = s.solution.status;
         iterations = it + 1;
@@ -592,15 +667,7 @@ fn run_inner(
             break;
         }
         let x = &s.solution.x;
-        let mut qn = Vec::with_capacity(st.n_streams);
-        for sidx in 0..st.n_streams {
-            let base = st.stream_base(sidx) + 1;
-            qn.push(
-                (0..st.m)
-                    .map(|a| C::new(x[base + 2 * a], x[base + 2 * a + 1]) * data.amp[sidx])
-                    .collect::<Vec<_>>(),
-            );
-        }
+        let mut qn = st.precoders_from(x, &data.amp);
         // guard the budget against solver tolerance
         let total: f64 = qn.iter().map(|v| norm2(v)).sum();
         if total > 1.0 {
@@ -716,7 +783,9 @@ pub(crate) fn run_joint(
             .iter()
             .zip(&pts)
             .zip(&zero)
-            .map(|(((st, np), q), z)| build(st, np, q, Phase::Objective, z, margin))
+            .map(|(((st, np), q), z)| {
+                build(st, np, q, Phase::Objective, z, margin, settings.rate_cone)
+            })
             .collect();
         let n: usize = datas.iter().map(|d| d.q.len()).sum();
         let mrows: usize = datas.iter().map(|d| d.b.len()).sum();
@@ -758,14 +827,7 @@ pub(crate) fn run_joint(
         let mut new_pts = Vec::with_capacity(blocks.len());
         for ((st, _), d) in blocks.iter().zip(&datas) {
             let x = &s.solution.x[off..off + d.q.len()];
-            let mut qn: Vec<Vec<C>> = (0..st.n_streams)
-                .map(|sidx| {
-                    let base = st.stream_base(sidx) + 1;
-                    (0..st.m)
-                        .map(|a| C::new(x[base + 2 * a], x[base + 2 * a + 1]) * d.amp[sidx])
-                        .collect()
-                })
-                .collect();
+            let mut qn = st.precoders_from(x, &d.amp);
             let tot: f64 = qn.iter().map(|v| norm2(v)).sum();
             if tot > 1.0 {
                 let f = tot.sqrt();

@@ -1,5 +1,17 @@
 //! Solver settings with defaults and a builder (in the style of Clarabel's `DefaultSettings`).
 
+/// How the subproblem writes the rate constraint theta >= 2^alpha (eqs 24a/26b).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RateCone {
+    /// Exactly as eqs 24a/26b: an exponential cone per link.
+    Exponential,
+    /// The log form: alpha <= log2(theta^n) + (1 - theta^n/theta)/ln 2, the tangent-curvature
+    /// minorant ln x >= 1 - 1/x of the log around the current theta^n (tight there, so the
+    /// SCA stays a monotone minorise-maximise scheme), written as the rotated second-order
+    /// cone theta * w >= theta^n. The subproblem is then an SOCP (symmetric cones only).
+    SecondOrder,
+}
+
 /// Settings of the SCA solver. Build with [`SolverSettings::builder`] or use `default()`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SolverSettings {
@@ -33,6 +45,13 @@ pub struct SolverSettings {
     pub conic_refinement_max_iter: u32,
     /// Clarabel's iterative-refinement relative tolerance (Clarabel's default 1e-13).
     pub conic_refinement_reltol: f64,
+    /// Form of the rate constraint theta >= 2^alpha in the subproblem.
+    pub rate_cone: RateCone,
+    /// Clarabel's Ruiz equilibration. Off by default: the subproblem is already scaled per
+    /// iteration (every coefficient O(1)); equilibration gave the same SCA results to ~1e-7
+    /// and cost ~16% of the time on K=4, M=4, and with it off a solver can be re-used across
+    /// starts without its scaling (hence the last digits) depending on the start order.
+    pub conic_equilibrate: bool,
 }
 
 impl Default for SolverSettings {
@@ -49,6 +68,8 @@ impl Default for SolverSettings {
             conic_tolerance: 1e-6,
             conic_refinement_max_iter: 3,
             conic_refinement_reltol: 1e-10,
+            rate_cone: RateCone::Exponential,
+            conic_equilibrate: false,
         }
     }
 }
@@ -90,6 +111,8 @@ impl SolverSettingsBuilder {
     setter!(conic_tolerance, f64);
     setter!(conic_refinement_max_iter, u32);
     setter!(conic_refinement_reltol, f64);
+    setter!(rate_cone, RateCone);
+    setter!(conic_equilibrate, bool);
 
     /// Finish; clamps `max_sca_iterations` to at least 1.
     pub fn build(mut self) -> SolverSettings {

@@ -241,16 +241,32 @@ fn multi_start(
             settings,
             c,
         )]
-    } else if settings.threads == 1 || list.len() == 1 {
+    } else if settings.conic_equilibrate {
         // a fresh solver per start (re-used across its SCA iterations): sharing one across
         // starts would make the equilibration, hence the last digits, depend on the start
         // order and on the thread count
+        if settings.threads == 1 {
+            list.into_iter()
+                .map(|q| sca::run(&st, np, q, penalty, settings, &mut None))
+                .collect()
+        } else {
+            list.into_par_iter()
+                .map(|q| sca::run(&st, np, q, penalty, settings, &mut None))
+                .collect()
+        }
+    } else if settings.threads == 1 || list.len() == 1 {
+        // without equilibration a Clarabel solve keeps no state from the previous one, so
+        // one set-up solver serves every start (the setup is paid once)
+        let mut shared: sca::SolverCache = None;
         list.into_iter()
-            .map(|q| sca::run(&st, np, q, penalty, settings, &mut None))
+            .map(|q| sca::run(&st, np, q, penalty, settings, &mut shared))
             .collect()
     } else {
         list.into_par_iter()
-            .map(|q| sca::run(&st, np, q, penalty, settings, &mut None))
+            .map_init(
+                || None,
+                |shared, q| sca::run(&st, np, q, penalty, settings, shared),
+            )
             .collect()
     };
     let runs: Vec<ScaRun> = runs.into_iter().collect::<Result<_, _>>()?;

@@ -41,43 +41,67 @@ pub struct StartRecipe {
     /// Fraction of the power on the common stream (NOMA: exponent of the power law on the
     /// decoding position, see [`build`]).
     pub common_share: f64,
+    /// RS/MU-LP: give each private stream the least power meeting its demand (times
+    /// [`DEMAND_HEADROOM`]) and the rest to the common stream; `common_share` is the fallback
+    /// when the demands cannot be met that way within half the budget.
+    pub demand_aware: bool,
 }
+
+/// Private powers of a demand-aware start are this multiple of the least power meeting the
+/// demands, so that the SCA starts strictly inside the feasible set.
+pub const DEMAND_HEADROOM: f64 = 2.0;
 
 /// The first `n` recipes of the fixed start list (cycled when n exceeds it).
 pub fn recipes(scheme: Scheme, n: usize) -> Vec<StartRecipe> {
     use CommonBeam::*;
     use PrivateBeams::*;
     let list: Vec<StartRecipe> = match scheme {
-        Scheme::Rsma | Scheme::Mulp => vec![
+        // RS: the common stream carries almost everything (weak privates): the natural start
+        // when spatial separation is poor and MU-LP is infeasible; then as MU-LP.
+        Scheme::Rsma => std::iter::once(StartRecipe {
+            common: MaxMin,
+            private: Rzf,
+            common_share: 0.9999,
+            demand_aware: false,
+        })
+        .chain(recipes(Scheme::Mulp, 5))
+        .collect(),
+        Scheme::Mulp => vec![
             StartRecipe {
                 common: MaxMin,
                 private: Rzf,
                 common_share: 0.9,
+                demand_aware: true,
             },
             StartRecipe {
                 common: Svd,
                 private: Rzf,
                 common_share: 0.6,
+                demand_aware: true,
             },
             StartRecipe {
                 common: MrtWeakest,
                 private: Mrt,
                 common_share: 0.9,
+                demand_aware: false,
             },
             StartRecipe {
                 common: MaxMin,
                 private: Mrt,
                 common_share: 0.99,
+                demand_aware: false,
             },
             StartRecipe {
                 common: Svd,
                 private: Mrt,
                 common_share: 0.3,
+                demand_aware: false,
             },
             StartRecipe {
                 common: MrtWeakest,
                 private: Rzf,
                 common_share: 0.6,
+                demand_aware: false,
             },
         ],
         Scheme::Noma => vec![
@@ -85,21 +109,25 @@ pub fn recipes(scheme: Scheme, n: usize) -> Vec<StartRecipe> {
                 common: MaxMin,
                 private: Mrt,
                 common_share: 1.0,
+                demand_aware: false,
             },
             StartRecipe {
                 common: MaxMin,
                 private: Rzf,
                 common_share: 0.0,
+                demand_aware: false,
             },
             StartRecipe {
                 common: MaxMin,
                 private: Mrt,
                 common_share: 2.0,
+                demand_aware: false,
             },
             StartRecipe {
                 common: MaxMin,
                 private: Rzf,
                 common_share: 1.0,
+                demand_aware: false,
             },
         ],
     };
@@ -178,12 +206,18 @@ pub fn build(np: &NormalizedProblem, r: &StartRecipe) -> Vec<Vec<C>> {
                 }
             };
             let share = r.common_share.clamp(0.0, 1.0);
-            let pc = share.sqrt();
-            let pp = ((1.0 - share) / k as f64).sqrt();
+            let powers = r
+                .demand_aware
+                .then(|| least_private_powers(np, &privates))
+                .flatten()
+                .map(|p| p.iter().map(|x| x * DEMAND_HEADROOM).collect::<Vec<f64>>())
+                .filter(|p| p.iter().sum::<f64>() <= 0.5)
+                .unwrap_or_else(|| vec![(1.0 - share) / k as f64; k]);
+            let pc = (1.0 - powers.iter().sum::<f64>()).max(0.0).sqrt();
             let mut out = Vec::with_capacity(k + 1);
             out.push(normalized(&common).iter().map(|c| c * pc).collect());
-            for d in privates {
-                out.push(d.iter().map(|c| c * pp).collect());
+            for (d, p) in privates.iter().zip(&powers) {
+                out.push(d.iter().map(|c| c * p.sqrt()).collect());
             }
             out
         }
@@ -203,4 +237,30 @@ pub fn build(np: &NormalizedProblem, r: &StartRecipe) -> Vec<Vec<C>> {
                 .collect()
         }
     }
+}
+
+/// Least private-stream powers (normalised) with which every private SINR of eq 7 (with the
+/// eq-11 error term, the common stream removed by SIC) meets 2^(R^th_k + margin) - 1 for the
+/// given unit directions: the linear system p_k G_kk = gamma_k (sum_{i!=k} G_ki p_i
+/// + s_k sum_i p_i + 1), G_ki = |g_k^H d_i|^2. None when it has no positive solution.
+pub fn least_private_powers(np: &NormalizedProblem, dirs: &[Vec<C>]) -> Option<Vec<f64>> {
+    let k = np.g.len();
+    let mut a = vec![C::new(0.0, 0.0); k * k];
+    let mut b = vec![C::new(0.0, 0.0); k];
+    for u in 0..k {
+        let gamma = (2f64.powf(np.rth[u] + 1e-6)) - 1.0;
+        for i in 0..k {
+            let gki = dot_h(&np.g[u], &dirs[i]).norm_sqr();
+            let v = if i == u {
+                gki - gamma * np.err_var[u]
+            } else {
+                -gamma * (gki + np.err_var[u])
+            };
+            a[u * k + i] = C::new(v, 0.0);
+        }
+        b[u] = C::new(gamma, 0.0);
+    }
+    let p = crate::linalg::solve(&a, &b, k)?;
+    let p: Vec<f64> = p.iter().map(|c| c.re).collect();
+    p.iter().all(|&x| x > 0.0 && x.is_finite()).then_some(p)
 }

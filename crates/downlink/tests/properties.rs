@@ -491,3 +491,70 @@ fn results_do_not_depend_on_threads() {
         assert_eq!(a.precoders, b.precoders);
     }
 }
+
+/// The log-form (second-order cone) rate constraint and the exponential cone of eqs 24a/26b
+/// are two ways of solving the same slot: the C0 they reach agrees to 0.1%.
+#[test]
+fn second_order_rate_cone_agrees_with_exponential_cone() {
+    use rsma_downlink::RateCone;
+    for seed in 0..3 {
+        let h = rayleigh(3, 4, 100 + seed, 12.0);
+        for scheme in [Scheme::Rsma, Scheme::Mulp, Scheme::Noma] {
+            let mut p = SlotProblem::new(scheme, B, N0, P, h.clone(), vec![2e6; 3]);
+            p.csit_error = vec![0.02; 3];
+            let exp = solve_slot(&p, &SolverSettings::default()).unwrap();
+            let soc = solve_slot(
+                &p,
+                &SolverSettings::builder()
+                    .rate_cone(RateCone::SecondOrder)
+                    .build(),
+            )
+            .unwrap();
+            assert!(exp.feasible && soc.feasible, "{scheme:?} seed {seed}");
+            check_consistent(&p, &soc);
+            assert!(
+                rel(soc.multicast_bps, exp.multicast_bps) < 1e-3,
+                "{scheme:?} seed {seed}: soc {} exp {}",
+                soc.multicast_bps,
+                exp.multicast_bps
+            );
+        }
+    }
+}
+
+/// The demand-aware start gives each private stream exactly the SINR its demand needs (eq 7
+/// with the eq-11 error term, evaluated from scratch by `rates::evaluate`).
+#[test]
+fn least_private_powers_meet_demands_exactly() {
+    use rsma_downlink::starts::least_private_powers;
+    let h = rayleigh(4, 4, 7, 10.0);
+    let mut p = SlotProblem::new(Scheme::Mulp, B, N0, P, h.clone(), vec![4e6, 1e6, 2e6, 3e6]);
+    p.csit_error = vec![0.01, 0.02, 0.0, 0.03];
+    let np = p.normalize().unwrap();
+    // MRT directions: interference between the privates is not zero
+    let dirs: Vec<Vec<C>> =
+        np.g.iter()
+            .map(|g| {
+                let n = g.iter().map(|c| c.norm_sqr()).sum::<f64>().sqrt();
+                g.iter().map(|c| c / n).collect()
+            })
+            .collect();
+    let pw = least_private_powers(&np, &dirs).expect("a small demand is reachable");
+    let scale = p.power_w().sqrt();
+    let pre = rsma_downlink::Precoders {
+        common: Some(vec![C::new(0.0, 0.0); 4]),
+        private: dirs
+            .iter()
+            .zip(&pw)
+            .map(|(d, x)| d.iter().map(|c| c * (x.sqrt() * scale)).collect())
+            .collect(),
+    };
+    let r = rates::evaluate(&p, &pre).unwrap();
+    for (u, &rp) in r.private_bps.iter().enumerate() {
+        assert!(
+            rel(rp, p.unicast_min_bps[u]) < 1e-5,
+            "user {u}: {rp} vs {}",
+            p.unicast_min_bps[u]
+        );
+    }
+}
