@@ -188,7 +188,10 @@ def run_sca(scheme, g, s_err, rth, start, sub, settings):
     """Algorithm 2 with the feasibility phase, mirroring sca::run."""
     _, links = structure(scheme, g)
     margin = settings["demand_margin"]; tol = settings["tolerance"]
-    q = [np.array(v) for v in start]
+    # as sca::run: drop the components outside range(H) (they only cost power)
+    h = np.column_stack(g)
+    proj = h @ np.linalg.pinv(h)
+    q = [proj @ np.array(v) for v in start]
     tot = sum(np.vdot(v, v).real for v in q)
     if tot > 1:
         q = [v / math.sqrt(tot) for v in q]
@@ -251,7 +254,8 @@ def solve_case(case, settings, subs_cache):
     if scheme == "rsma" and settings["rs_from_mulp"]:
         sub_m = subs("mulp")
         best = None
-        for st in starts:
+        mulp_starts = [[np.array([complex(a, b) for a, b in v]) for v in st] for st in case["mulp_starts"]]
+        for st in mulp_starts:
             c0, feas, q, its = run_sca("mulp", g, s_err, rth, st, sub_m, settings)
             iters += its
             if feas and (best is None or c0 > best[0]):
@@ -282,12 +286,14 @@ def main():
                               iterative_refinement_max_iter=settings["conic_refinement_max_iter"],
                               iterative_refinement_reltol=settings["conic_refinement_reltol"])
     print(f"{'case':<18} {'rust ms':>9} {'cvxpy ms':>10} {'ratio':>7} {'rust cpu':>9} {'py cpu':>9} {'cpu ratio':>9} {'it rs':>6} {'it py':>6} {'C0 rust':>10} {'C0 cvxpy':>10} {'rel diff':>9}")
-    ratios = []; diffs = []; cpu_ratios = []
+    ratios = []; diffs = []; cpu_ratios = []; same_it = []
     for case in data["cases"]:
         feas, c0, secs, its, cpu = solve_case(case, settings, None)
         r = case["rust"]
         ratio = secs / r["median_seconds"]
         ratios.append(ratio)
+        if abs(r["sca_iterations_total"] - its) <= 2:
+            same_it.append(ratio)
         rcpu = r.get("cpu_seconds")
         cpu_ratio = cpu / rcpu if rcpu else float("nan")
         if rcpu:
@@ -302,6 +308,9 @@ def main():
               f"{r['c0'] if r['feasible'] else float('nan'):10.5f} {c0 if feas else float('nan'):10.5f} {dtxt:>9}")
     gm = math.exp(sum(math.log(x) for x in ratios) / len(ratios))
     print(f"geometric-mean speed-up of Rust over CVXPY: {gm:.1f}x (min {min(ratios):.1f}x, max {max(ratios):.1f}x)")
+    if same_it:
+        gs = math.exp(sum(math.log(x) for x in same_it) / len(same_it))
+        print(f"geometric-mean speed-up over the {len(same_it)} cases where both took the same SCA iterations (+-2): {gs:.1f}x")
     if cpu_ratios:
         gc = math.exp(sum(math.log(x) for x in cpu_ratios) / len(cpu_ratios))
         print(f"geometric-mean CPU-time speed-up: {gc:.1f}x (min {min(cpu_ratios):.1f}x, max {max(cpu_ratios):.1f}x)"

@@ -29,7 +29,10 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(20);
-    let settings = SolverSettings::default();
+    // the exponential cone of eqs 24a/26b for every scheme, as the CVXPY mirror writes it
+    let settings = SolverSettings::builder()
+        .rate_cone(rsma_downlink::RateCone::Exponential)
+        .build();
     let fvs = [(-10.0, 0.0), (-20.0, 3.7), (-30.0, -3.7), (-40.0, 0.0)];
     let mut cases = Vec::new();
     let models = [
@@ -63,11 +66,17 @@ fn main() {
             let mut p = SlotProblem::new(scheme, 5e6, -174.0, 25.0, h.clone(), vec![rth; 4]);
             p.csit_error = vec![eps; 4];
             let np = p.normalize().unwrap();
-            let recipes = starts::recipes(scheme, settings.starts);
-            let st: Vec<Value> = recipes
-                .iter()
-                .map(|r| Value::Array(starts::build(&np, r).iter().map(|v| cvec(v)).collect()))
-                .collect();
+            let starts_of = |sch: Scheme| -> Vec<Value> {
+                let mut npp = np.clone();
+                npp.scheme = sch;
+                starts::recipes(sch, settings.starts)
+                    .iter()
+                    .map(|r| Value::Array(starts::build(&npp, r).iter().map(|v| cvec(v)).collect()))
+                    .collect()
+            };
+            let st = starts_of(scheme);
+            // RS first runs the MU-LP multi-start (its own recipes) and starts from its best
+            let mulp_st = starts_of(Scheme::Mulp);
             // warm-up, then the median of `reps` solves
             let mut sol = solve_slot(&p, &settings).unwrap();
             let mut times = Vec::with_capacity(reps);
@@ -89,6 +98,7 @@ fn main() {
                 "err_var": np.err_var,
                 "rth": np.rth,
                 "starts": st,
+                "mulp_starts": mulp_st,
                 "rust": {
                     "feasible": sol.feasible,
                     "c0": sol.multicast_bps / p.bandwidth_hz,

@@ -467,7 +467,7 @@ fn build(
     for (l, (val, (b0, terms))) in vals.iter().zip(&first_order).enumerate() {
         let ln_v = (1.0 + val.sinr).ln();
         match rate_cone {
-            RateCone::Exponential => {
+            RateCone::Exponential | RateCone::Auto => {
                 // th >= exp(ln2 alpha - ln v), exactly 24a/26b in the scaled variables
                 let r = t.row(-ln_v);
                 t.push(r, alpha(l), -LN2);
@@ -594,6 +594,57 @@ impl CachedSolver {
     }
 }
 
+fn status_ok(status: SolverStatus) -> bool {
+    matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved)
+}
+
+/// Solve one subproblem with the cached solver (set up anew when the pattern changed).
+fn solve_cached(
+    data: &ConicData,
+    settings: &SolverSettings,
+    solver: &mut SolverCache,
+) -> Result<(SolverStatus, Vec<f64>), DownlinkError> {
+    let need_new = !solver.as_ref().is_some_and(|c| c.fits(&data.a));
+    if need_new {
+        let p = CscMatrix::<f64>::zeros((data.q.len(), data.q.len()));
+        let s = DefaultSolver::new(
+            &p,
+            &data.q,
+            &data.a,
+            &data.b,
+            &data.cones,
+            conic_settings(settings),
+        )
+        .map_err(|e| DownlinkError::Solver(e.to_string()))?;
+        *solver = Some(CachedSolver {
+            colptr: data.a.colptr.clone(),
+            rowval: data.a.rowval.clone(),
+            n_rows: data.a.m,
+            solver: s,
+        });
+    } else if let Some(s) = solver.as_mut().map(|c| &mut c.solver) {
+        s.update_q(&data.q)
+            .and_then(|_| s.update_A(&data.a))
+            .and_then(|_| s.update_b(&data.b))
+            .map_err(|e| DownlinkError::Solver(format!("data update: {e:?}")))?;
+    }
+    let s = &mut solver.as_mut().expect("solver set above").solver;
+    s.solve();
+    Ok((s.solution.status, s.solution.x.clone()))
+}
+
+/// The precoders of a subproblem solution, scaled into the budget (solver tolerance).
+fn candidate(st: &Structure, x: &[f64], amp: &[f64]) -> Vec<Vec<C>> {
+    let mut qn = st.precoders_from(x, amp);
+    let total: f64 = qn.iter().map(|v| norm2(v)).sum();
+    if total > 1.0 {
+        let f = total.sqrt();
+        qn.iter_mut()
+            .for_each(|v| v.iter_mut().for_each(|c| *c /= f));
+    }
+    qn
+}
+
 fn run_inner(
     st: &Structure,
     np: &NormalizedProblem,
@@ -627,37 +678,48 @@ fn run_inner(
     let mut log = Vec::new();
     let mut iterations = 0;
     let mut failure = None;
+    // with equilibration off: the settings with it on and their own solver, once this run
+    // has needed them
+    let eq_settings = SolverSettings {
+        conic_equilibrate: true,
+        ..settings.clone()
+    };
+    let mut equilibrated: Option<SolverCache> = None;
     for it in 0..settings.max_sca_iterations {
-        let data = build(st, np, &q, phase, penalty, margin, settings.rate_cone);
-        let need_new = !solver.as_ref().is_some_and(|c| c.fits(&data.a));
-        if need_new {
-            let p = CscMatrix::<f64>::zeros((data.q.len(), data.q.len()));
-            let s = DefaultSolver::new(
-                &p,
-                &data.q,
-                &data.a,
-                &data.b,
-                &data.cones,
-                conic_settings(settings),
-            )
-            .map_err(|e| DownlinkError::Solver(e.to_string()))?;
-            *solver = Some(CachedSolver {
-                colptr: data.a.colptr.clone(),
-                rowval: data.a.rowval.clone(),
-                n_rows: data.a.m,
-                solver: s,
-            });
-        } else if let Some(s) = solver.as_mut().map(|c| &mut c.solver) {
-            s.update_q(&data.q)
-                .and_then(|_| s.update_A(&data.a))
-                .and_then(|_| s.update_b(&data.b))
-                .map_err(|e| DownlinkError::Solver(format!("data update: {e:?}")))?;
+        let data = build(
+            st,
+            np,
+            &q,
+            phase,
+            penalty,
+            margin,
+            settings.rate_cone.resolve(st.scheme),
+        );
+        let (mut status, mut x) = match equilibrated.as_mut() {
+            Some(eq_solver) => solve_cached(&data, &eq_settings, eq_solver)?,
+            None => solve_cached(&data, settings, solver)?,
+        };
+        let mut qn = candidate(st, &x, &data.amp);
+        // Without equilibration a badly scaled subproblem can end inaccurate (a step the
+        // from-scratch rates reject): retry it with equilibration, and keep equilibrating
+        // for the rest of this run.
+        if !settings.conic_equilibrate && equilibrated.is_none() {
+            let rejected = !status_ok(status)
+                || (phase == Phase::Objective && {
+                    let (c0n, feasn) = point_objective(st, np, &qn, margin);
+                    let vn = penalised(st, &qn, c0n, penalty);
+                    (st.scheme != Scheme::Noma && !feasn)
+                        || vn < value - 1e-9 * value.abs().max(1.0)
+                });
+            if rejected {
+                let mut fresh = None;
+                (status, x) = solve_cached(&data, &eq_settings, &mut fresh)?;
+                qn = candidate(st, &x, &data.amp);
+                equilibrated = Some(fresh);
+            }
         }
-        let s = &mut solver.as_mut().expect("solver set above").solver;
-        s.solve();
-        let status = s.solution.status;
         iterations = it + 1;
-        if !matches!(status, SolverStatus::Solved | SolverStatus::AlmostSolved) {
+        if !status_ok(status) {
             if it == 0 || phase == Phase::Feasibility {
                 failure = Some(format!(
                     "conic subproblem status {status:?} at SCA iteration {}",
@@ -665,15 +727,6 @@ fn run_inner(
                 ));
             }
             break;
-        }
-        let x = &s.solution.x;
-        let mut qn = st.precoders_from(x, &data.amp);
-        // guard the budget against solver tolerance
-        let total: f64 = qn.iter().map(|v| norm2(v)).sum();
-        if total > 1.0 {
-            let f = total.sqrt();
-            qn.iter_mut()
-                .for_each(|v| v.iter_mut().for_each(|c| *c /= f));
         }
         let (c0n, feasn) = point_objective(st, np, &qn, margin);
         match phase {
@@ -784,7 +837,15 @@ pub(crate) fn run_joint(
             .zip(&pts)
             .zip(&zero)
             .map(|(((st, np), q), z)| {
-                build(st, np, q, Phase::Objective, z, margin, settings.rate_cone)
+                build(
+                    st,
+                    np,
+                    q,
+                    Phase::Objective,
+                    z,
+                    margin,
+                    settings.rate_cone.resolve(st.scheme),
+                )
             })
             .collect();
         let n: usize = datas.iter().map(|d| d.q.len()).sum();

@@ -10,6 +10,20 @@ pub enum RateCone {
     /// SCA stays a monotone minorise-maximise scheme), written as the rotated second-order
     /// cone theta * w >= theta^n. The subproblem is then an SOCP (symmetric cones only).
     SecondOrder,
+    /// `SecondOrder` for NOMA, `Exponential` for RS and MU-LP: what measured fastest at equal C0
+    /// (docs/design/downlink.md; NOMA's SOC runs need fewer SCA iterations, RS/MU-LP's more).
+    Auto,
+}
+
+impl RateCone {
+    /// The form used for a scheme.
+    pub fn resolve(self, scheme: crate::Scheme) -> RateCone {
+        match (self, scheme) {
+            (RateCone::Auto, crate::Scheme::Noma) => RateCone::SecondOrder,
+            (RateCone::Auto, _) => RateCone::Exponential,
+            (c, _) => c,
+        }
+    }
 }
 
 /// Settings of the SCA solver. Build with [`SolverSettings::builder`] or use `default()`.
@@ -68,7 +82,7 @@ impl Default for SolverSettings {
             conic_tolerance: 1e-6,
             conic_refinement_max_iter: 3,
             conic_refinement_reltol: 1e-10,
-            rate_cone: RateCone::Exponential,
+            rate_cone: RateCone::Auto,
             conic_equilibrate: false,
         }
     }

@@ -502,7 +502,13 @@ fn second_order_rate_cone_agrees_with_exponential_cone() {
         for scheme in [Scheme::Rsma, Scheme::Mulp, Scheme::Noma] {
             let mut p = SlotProblem::new(scheme, B, N0, P, h.clone(), vec![2e6; 3]);
             p.csit_error = vec![0.02; 3];
-            let exp = solve_slot(&p, &SolverSettings::default()).unwrap();
+            let exp = solve_slot(
+                &p,
+                &SolverSettings::builder()
+                    .rate_cone(RateCone::Exponential)
+                    .build(),
+            )
+            .unwrap();
             let soc = solve_slot(
                 &p,
                 &SolverSettings::builder()
