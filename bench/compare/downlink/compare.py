@@ -261,7 +261,8 @@ def solve_case(case, settings, subs_cache):
             if feas and (best is None or c0 > best[0]):
                 best = (c0, q)
         if best is not None:
-            cand.insert(0, best[1])
+            # as slot.rs: the MU-LP optimum counts as one of RS's starts
+            cand = [best[1]] + starts[:max(0, len(starts) - 1)]
     sub = subs(scheme)
     best = -math.inf
     feas_any = False

@@ -38,6 +38,8 @@ pub struct SolverSettings {
     /// warm starts ([`crate::solve_slot_with_starts`]); `solve_slot` uses at least 1.
     pub starts: usize,
     /// RS only: also start from the best MU-LP solution (C_k = 0), which guarantees RS >= MU-LP.
+    /// It counts as one of RS's `starts` (RS then adds `starts - 1` cold starts, the first of
+    /// which puts nearly all power on the common stream).
     pub rs_from_mulp: bool,
     /// Weight Q_h of the CSIT-error penalty Q_h * sum_k Gamma-hat_k of (20a); 0 disables it.
     /// The penalty (watts) is subtracted from the per-slot objective C0 in bit/s/Hz.

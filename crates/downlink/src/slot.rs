@@ -108,6 +108,7 @@ fn solve_slot_inner(
         }
     }
     let mut total_iterations = 0;
+    let mut rs_settings = settings.clone();
     if problem.scheme == Scheme::Rsma && settings.rs_from_mulp {
         // RS from the MU-LP solution (C_k = 0): RS can never end below MU-LP.
         let mut mp = np.clone();
@@ -116,9 +117,11 @@ fn solve_slot_inner(
         total_iterations += runs.iter().map(|r| r.iterations).sum::<usize>();
         if let Some(b) = best {
             start_list.insert(0, b.q);
+            // the MU-LP optimum counts as one of RS's starts
+            rs_settings.starts = settings.starts.saturating_sub(1);
         }
     }
-    let (best, runs) = multi_start(&np, &start_list, &penalty, settings, cache)?;
+    let (best, runs) = multi_start(&np, &start_list, &penalty, &rs_settings, cache)?;
     total_iterations += runs.iter().map(|r| r.iterations).sum::<usize>();
     let starts_tried = runs.len();
     let starts_feasible = runs.iter().filter(|r| r.feasible).count();

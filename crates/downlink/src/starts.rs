@@ -64,7 +64,7 @@ pub fn recipes(scheme: Scheme, n: usize) -> Vec<StartRecipe> {
             common_share: 0.9999,
             demand_aware: false,
         })
-        .chain(recipes(Scheme::Mulp, 5))
+        .chain(recipes(Scheme::Mulp, 6).into_iter().rev())
         .collect(),
         Scheme::Mulp => vec![
             StartRecipe {
