@@ -12,9 +12,14 @@
 //!
 //! Neither block is an exact minimiser (SCA and receding-horizon MPC are local methods), so a
 //! plain BCD could increase F. The driver therefore accepts a new trajectory only when F does
-//! not increase (a safeguarded BCD); a rejected proposal is recorded and ends the iteration,
-//! since both blocks are deterministic and would propose it again. F is thus non-increasing by
-//! construction, and every rejection is visible in the log.
+//! not increase (a safeguarded BCD). A rejected proposal is retried with the communication
+//! weights scaled by `backtracking_factor`, up to `backtracking` times (a backtracking line search on the coupling:
+//! the weights are the derivative of the CSIT penalty with respect to the squared state gap,
+//! so a small enough step along them lowers the penalty to first order, while the receding-
+//! horizon controller's closed-loop cost may rise faster than the MPC's own prediction says).
+//! When no scale is accepted the BCD stops, since both blocks are deterministic and would
+//! propose the same again. F is thus non-increasing by construction, and every proposal,
+//! accepted or not, is in the log with its weight scale.
 
 use std::fmt;
 
@@ -69,6 +74,10 @@ pub struct BcdSettings {
     pub q_h: f64,
     /// false: the platoon never sees the downlink (the blocks run once each).
     pub coupling: bool,
+    /// Reductions of the communication weights tried after a rejected proposal (0: none).
+    pub backtracking: usize,
+    /// Factor in (0, 1) applied to the weights at each backtracking step.
+    pub backtracking_factor: f64,
 }
 
 /// One BCD iterate (the paper's Fig 9 plots `objective` and `gap` against `iteration`).
@@ -83,8 +92,16 @@ pub struct BcdIterate {
     pub control_cost: f64,
     /// Whether the proposal became the new iterate.
     pub accepted: bool,
+    /// Factor on the communication weights of this proposal (1, then f, f^2, ... when
+    /// backtracking with factor f; 0 for the initialisation).
+    #[serde(default = "unit_scale")]
+    pub weight_scale: f64,
     /// |F_n - F_{n-1}| of the accepted sequence (0 for a rejected proposal).
     pub gap: f64,
+}
+
+fn unit_scale() -> f64 {
+    1.0
 }
 
 #[derive(Debug)]
@@ -141,6 +158,7 @@ pub fn run_bcd<D: DownlinkBlock, Pl: PlatoonBlock>(
         csit_penalty: dv.csit_penalty,
         control_cost: pv.control_cost,
         accepted: true,
+        weight_scale: 0.0,
         gap: 0.0,
     };
     on_iterate(&first);
@@ -150,38 +168,53 @@ pub fn run_bcd<D: DownlinkBlock, Pl: PlatoonBlock>(
     if settings.coupling {
         for n in 1..=settings.max_iterations {
             iterations = n;
-            let (new_run, new_pv) =
-                platoon
-                    .solve(Some(&dv.comm_weights))
-                    .map_err(|e| BcdError::Platoon {
-                        iteration: n,
-                        message: e.to_string(),
-                    })?;
-            let (new_plan, new_dv) =
-                downlink
-                    .solve(&new_pv.trajectory)
-                    .map_err(|e| BcdError::Downlink {
-                        iteration: n,
-                        message: e.to_string(),
-                    })?;
-            let new_f = objective(settings, &new_dv, &new_pv);
-            let accepted = new_f <= f;
-            let gap = if accepted { (f - new_f).abs() } else { 0.0 };
-            let it = BcdIterate {
-                iteration: n,
-                objective: new_f,
-                latency_slots: new_dv.latency_slots,
-                csit_penalty: new_dv.csit_penalty,
-                control_cost: new_pv.control_cost,
-                accepted,
-                gap: if gap.is_nan() { 0.0 } else { gap },
-            };
-            on_iterate(&it);
-            log.push(it);
-            if !accepted {
+            let mut accepted_step = None;
+            let mut scale = 1.0;
+            for _attempt in 0..=settings.backtracking {
+                let weights: Vec<Vec<f64>> = dv
+                    .comm_weights
+                    .iter()
+                    .map(|row| row.iter().map(|w| w * scale).collect())
+                    .collect();
+                let (new_run, new_pv) =
+                    platoon
+                        .solve(Some(&weights))
+                        .map_err(|e| BcdError::Platoon {
+                            iteration: n,
+                            message: e.to_string(),
+                        })?;
+                let (new_plan, new_dv) =
+                    downlink
+                        .solve(&new_pv.trajectory)
+                        .map_err(|e| BcdError::Downlink {
+                            iteration: n,
+                            message: e.to_string(),
+                        })?;
+                let new_f = objective(settings, &new_dv, &new_pv);
+                let accepted = new_f <= f;
+                let gap = if accepted { (f - new_f).abs() } else { 0.0 };
+                let it = BcdIterate {
+                    iteration: n,
+                    objective: new_f,
+                    latency_slots: new_dv.latency_slots,
+                    csit_penalty: new_dv.csit_penalty,
+                    control_cost: new_pv.control_cost,
+                    accepted,
+                    weight_scale: scale,
+                    gap: if gap.is_nan() { 0.0 } else { gap },
+                };
+                on_iterate(&it);
+                log.push(it);
+                if accepted {
+                    accepted_step = Some((new_run, new_pv, new_plan, new_dv, new_f, gap));
+                    break;
+                }
+                scale *= settings.backtracking_factor;
+            }
+            let Some((new_run, new_pv, new_plan, new_dv, new_f, gap)) = accepted_step else {
                 converged = true;
                 break;
-            }
+            };
             let small = f.is_finite() && gap <= settings.tolerance * f.abs().max(f64::MIN_POSITIVE);
             // The same weights again would give the same proposal: both blocks are deterministic.
             let fixed_point = new_dv.comm_weights == dv.comm_weights;
@@ -273,6 +306,8 @@ mod tests {
             q_t: 1.0,
             q_h: 1.0,
             coupling: true,
+            backtracking: 0,
+            backtracking_factor: 0.5,
         }
     }
 
@@ -336,5 +371,51 @@ mod tests {
             control_cost: 1.0,
         };
         assert!(objective(&s, &d, &p).is_infinite());
+    }
+
+    /// A platoon whose closed loop over-reacts to the full weights (its cost rises faster than
+    /// the CSIT penalty falls) but improves F for small ones: backtracking finds the step.
+    struct OverReacting;
+    impl PlatoonBlock for OverReacting {
+        type Run = f64;
+        type Error = String;
+        fn solve(&mut self, w: Option<&[Vec<f64>]>) -> Result<(f64, PlatoonValue), String> {
+            let w = w.map_or(0.0, |w| w[1][0]);
+            // x falls with w, but the cost has a large linear term in the weight
+            let x = 1.0 / (1.0 + w);
+            Ok((
+                x,
+                PlatoonValue {
+                    trajectory: traj(x),
+                    control_cost: (x - 1.0).powi(2) + 3.0 * w * w,
+                },
+            ))
+        }
+    }
+
+    #[test]
+    fn backtracking_halves_the_weights_until_the_objective_falls() {
+        let s = BcdSettings {
+            backtracking: 4,
+            max_iterations: 1,
+            ..settings()
+        };
+        let out = run_bcd(&mut ToyDownlink, &mut OverReacting, &s, |_| {}).unwrap();
+        // w = 1: x = 1/2, F = 10 + 1/4 + 1/4 + 3 > 11: rejected; w = 1/2: x = 2/3,
+        // F = 10 + 4/9 + 1/9 + 3/4 > 11: rejected; w = 1/4: x = 4/5, F = 10 + 0.64 + 0.04
+        // + 0.1875 = 10.8675 < 11: accepted.
+        let scales: Vec<(f64, bool)> = out.log[1..]
+            .iter()
+            .map(|i| (i.weight_scale, i.accepted))
+            .collect();
+        assert_eq!(scales, vec![(1.0, false), (0.5, false), (0.25, true)]);
+        assert!((out.objective - 10.8675).abs() < 1e-12, "{}", out.objective);
+        // without backtracking the first rejection ends the BCD at the initial point
+        let s0 = BcdSettings {
+            backtracking: 0,
+            ..s
+        };
+        let out0 = run_bcd(&mut ToyDownlink, &mut OverReacting, &s0, |_| {}).unwrap();
+        assert_eq!(out0.objective, 11.0);
     }
 }

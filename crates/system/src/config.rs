@@ -150,6 +150,8 @@ pub struct BcdConfig {
     pub coupling: bool,
     pub q_t: f64,
     pub q_h: f64,
+    pub backtracking: usize,
+    pub backtracking_factor: f64,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -327,6 +329,18 @@ impl Config {
             b.q_h,
             b.q_h.is_finite() && b.q_h >= 0.0,
             "finite and >= 0",
+        )?;
+        check(
+            "bcd.backtracking",
+            b.backtracking as f64,
+            b.backtracking <= 20,
+            "an integer in 0..=20",
+        )?;
+        check(
+            "bcd.backtracking_factor",
+            b.backtracking_factor,
+            b.backtracking_factor > 0.0 && b.backtracking_factor < 1.0,
+            "in (0, 1)",
         )?;
         let f = &self.feel;
         check(

@@ -356,6 +356,8 @@ pub fn run_coupled(
         q_t: config.bcd.q_t,
         q_h: config.bcd.q_h,
         coupling: config.bcd.coupling,
+        backtracking: config.bcd.backtracking,
+        backtracking_factor: config.bcd.backtracking_factor,
     };
     let results: Vec<Result<SchemeResult, SystemError>> = config
         .downlink
