@@ -233,7 +233,8 @@ pub fn reproduce(
         let mut c = base.clone();
         c.scenario.name = scenario;
         c.scenario.weather = weather;
-        let r = run::run_coupled(&c, model_bits, progress)
+        // schemes one after another, so that Fig 5 compares their times on a whole machine
+        let r = run::run_coupled_with(&c, model_bits, progress, false)
             .map_err(|e| unit_err(name)(e.to_string()))?;
         output::write_run(&r, None, &out.join(name))?;
         let d = digest(name, title, &r);
@@ -878,8 +879,8 @@ fn report(
     let _ = writeln!(
         r,
         "\nPaper: RSMA needs the least execution time, NOMA the most. Ours: wall-clock time of each scheme's whole BCD \
-         (platoon NMPC runs and downlink solves, on 2 cores with the three schemes running in parallel), so it mixes \
-         solver cost with the number of BCD iterations; compare with care.\n"
+         (platoon NMPC runs and downlink solves, the schemes run one after another on the whole machine), so it \
+         mixes solver cost with the number of BCD proposals (backtracking steps included); compare with care.\n"
     );
 
     // Fig 6.

@@ -331,11 +331,23 @@ impl RunProgress for Quiet {
     fn message(&self, _: &str) {}
 }
 
-/// Runs the BCD for every scheme of the configuration.
+/// Runs the BCD for every scheme of the configuration, the schemes in parallel.
 pub fn run_coupled(
     config: &Config,
     model_bits: f64,
     progress: &dyn RunProgress,
+) -> Result<CoupledRun, SystemError> {
+    run_coupled_with(config, model_bits, progress, true)
+}
+
+/// [`run_coupled`], with the schemes in parallel or one after another. Sequential schemes give
+/// each its whole machine, so their `wall_seconds` can be compared (Fig 5); the results are the
+/// same either way (every block is deterministic).
+pub fn run_coupled_with(
+    config: &Config,
+    model_bits: f64,
+    progress: &dyn RunProgress,
+    parallel_schemes: bool,
 ) -> Result<CoupledRun, SystemError> {
     if !(model_bits.is_finite() && model_bits > 0.0) {
         return Err(SystemError::Other(format!(
@@ -359,38 +371,38 @@ pub fn run_coupled(
         backtracking: config.bcd.backtracking,
         backtracking_factor: config.bcd.backtracking_factor,
     };
-    let results: Vec<Result<SchemeResult, SystemError>> = config
-        .downlink
-        .schemes
-        .par_iter()
-        .map(|&scheme| {
-            let t0 = Instant::now();
-            let mut downlink = DownlinkStage::new(config, scheme, model_bits, &scenario);
-            let mut platoon = PlatoonStage {
-                scenario: scenario.clone(),
-                settings: settings.clone(),
-                standalone: Some(standalone.clone()),
-            };
-            let out = bcd::run_bcd(&mut downlink, &mut platoon, &bcd_settings, |it| {
-                progress.message(&format!(
-                    "{scheme}: BCD iteration {} objective {:.6e}{}",
-                    it.iteration,
-                    it.objective,
-                    if it.accepted { "" } else { " (rejected)" }
-                ))
-            })?;
-            Ok(SchemeResult {
-                scheme,
-                plan: out.plan,
-                platoon: out.run,
-                objective: out.objective,
-                log: out.log,
-                bcd_iterations: out.iterations,
-                converged: out.converged,
-                wall_seconds: t0.elapsed().as_secs_f64(),
-            })
+    let one_scheme = |&scheme: &SchemeName| -> Result<SchemeResult, SystemError> {
+        let t0 = Instant::now();
+        let mut downlink = DownlinkStage::new(config, scheme, model_bits, &scenario);
+        let mut platoon = PlatoonStage {
+            scenario: scenario.clone(),
+            settings: settings.clone(),
+            standalone: Some(standalone.clone()),
+        };
+        let out = bcd::run_bcd(&mut downlink, &mut platoon, &bcd_settings, |it| {
+            progress.message(&format!(
+                "{scheme}: BCD iteration {} objective {:.6e}{}",
+                it.iteration,
+                it.objective,
+                if it.accepted { "" } else { " (rejected)" }
+            ))
+        })?;
+        Ok(SchemeResult {
+            scheme,
+            plan: out.plan,
+            platoon: out.run,
+            objective: out.objective,
+            log: out.log,
+            bcd_iterations: out.iterations,
+            converged: out.converged,
+            wall_seconds: t0.elapsed().as_secs_f64(),
         })
-        .collect();
+    };
+    let results: Vec<Result<SchemeResult, SystemError>> = if parallel_schemes {
+        config.downlink.schemes.par_iter().map(one_scheme).collect()
+    } else {
+        config.downlink.schemes.iter().map(one_scheme).collect()
+    };
     let schemes = results.into_iter().collect::<Result<Vec<_>, _>>()?;
     Ok(CoupledRun {
         config: config.clone(),
