@@ -969,8 +969,11 @@ fn report(
         let _ = writeln!(
             r,
             "\nPaper: the BCD objective saturates after about 3 iterations, SCA after 4, MPC after 5. Ours: the \
-             counts above. The BCD is safeguarded (a proposal that raises the objective is rejected and ends the loop, \
-             docs/model/system.md), so its objective never increases.\n"
+             counts above. The BCD is safeguarded (a proposal that raises the objective is rejected and retried with \
+             the communication weights scaled down, up to `bcd.backtracking` times; the loop ends when none is \
+             accepted, docs/model/system.md), so its objective never increases. Where every proposal is rejected \
+             (NOMA here), the coupling term of eq 31 raises the closed-loop control cost more than it lowers the \
+             CSIT penalty at every scale tried; the numbers are in each case's `bcd.csv`.\n"
         );
     }
     r
