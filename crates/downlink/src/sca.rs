@@ -57,8 +57,6 @@ pub(crate) struct Structure {
     pub k: usize,
     pub n_streams: usize,
     pub links: Vec<Link>,
-    /// NOMA decoding order.
-    pub order: Option<Vec<usize>>,
     /// Coordinates of the precoders in the subproblem (q_s = T x_s, see `basis`).
     pub basis: Basis,
 }
@@ -95,7 +93,6 @@ impl Structure {
                     k,
                     n_streams: k + 1,
                     links,
-                    order: None,
                     basis: Basis::new(&np.g),
                 }
             }
@@ -119,7 +116,6 @@ impl Structure {
                     k,
                     n_streams: k,
                     links,
-                    order: Some(order),
                     basis: Basis::new(&np.g),
                 }
             }
@@ -699,22 +695,27 @@ fn run_inner(
             Some(eq_solver) => solve_cached(&data, &eq_settings, eq_solver)?,
             None => solve_cached(&data, settings, solver)?,
         };
+        // from-scratch evaluation of a candidate: (C0, demands met, penalised objective, and
+        // whether phase 2 may accept it: demands met (NOMA: always) and no lower objective)
+        let judge = |qn: &[Vec<C>]| {
+            let (c0n, feasn) = point_objective(st, np, qn, margin);
+            let vn = penalised(st, qn, c0n, penalty);
+            let acceptable =
+                (st.scheme == Scheme::Noma || feasn) && vn >= value - 1e-9 * value.abs().max(1.0);
+            (c0n, feasn, vn, acceptable)
+        };
         let mut qn = candidate(st, &x, &data.amp);
+        let mut judged = judge(&qn);
         // Without equilibration a badly scaled subproblem can end inaccurate (a step the
         // from-scratch rates reject): retry it with equilibration, and keep equilibrating
         // for the rest of this run.
         if !settings.conic_equilibrate && equilibrated.is_none() {
-            let rejected = !status_ok(status)
-                || (phase == Phase::Objective && {
-                    let (c0n, feasn) = point_objective(st, np, &qn, margin);
-                    let vn = penalised(st, &qn, c0n, penalty);
-                    (st.scheme != Scheme::Noma && !feasn)
-                        || vn < value - 1e-9 * value.abs().max(1.0)
-                });
+            let rejected = !status_ok(status) || (phase == Phase::Objective && !judged.3);
             if rejected {
                 let mut fresh = None;
                 (status, x) = solve_cached(&data, &eq_settings, &mut fresh)?;
                 qn = candidate(st, &x, &data.amp);
+                judged = judge(&qn);
                 equilibrated = Some(fresh);
             }
         }
@@ -728,7 +729,7 @@ fn run_inner(
             }
             break;
         }
-        let (c0n, feasn) = point_objective(st, np, &qn, margin);
+        let (c0n, feasn, vn, acceptable) = judged;
         match phase {
             Phase::Feasibility => {
                 let slack = x[0];
@@ -753,9 +754,7 @@ fn run_inner(
                 }
             }
             Phase::Objective => {
-                let vn = penalised(st, &qn, c0n, penalty);
-                let needs_feas = st.scheme != Scheme::Noma;
-                if (needs_feas && !feasn) || vn < value - 1e-9 * value.abs().max(1.0) {
+                if !acceptable {
                     break; // numerical trouble: keep the last good point
                 }
                 let done = (vn - value).abs() <= settings.tolerance * vn.abs().max(1.0);

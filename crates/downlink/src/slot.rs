@@ -125,7 +125,8 @@ fn solve_slot_inner(
     total_iterations += runs.iter().map(|r| r.iterations).sum::<usize>();
     let starts_tried = runs.len();
     let starts_feasible = runs.iter().filter(|r| r.feasible).count();
-    let order = sca::Structure::new(&np).order;
+    // the NOMA decoding order only (a whole Structure would also build the basis again)
+    let order = (np.scheme == Scheme::Noma).then(|| crate::rates::noma_order(&np.g));
     let mut sol = SlotSolution {
         scheme: problem.scheme,
         feasible: false,
