@@ -3,74 +3,32 @@
 //! `cargo run --release -p rsma-downlink --example rate_cone`
 use std::time::Instant;
 
-use rsma_downlink::channel::{channels_from_positions, ChannelModel, Pose};
-use rsma_downlink::{solve_slot, RateCone, Scheme, SlotProblem, SolverSettings};
+use rsma_downlink::{solve_slot, RateCone, SolverSettings};
+
+#[path = "common/cases.rs"]
+mod cases;
 
 fn main() {
     let mut rows = Vec::new();
-    for seed in 0..8u64 {
-        let fvs: Vec<(f64, f64)> = (0..4)
-            .map(|i| {
-                (
-                    -10.0 - 10.0 * i as f64 - 1.5 * seed as f64,
-                    [0.0, 3.7, -3.7, 0.0][i],
-                )
-            })
-            .collect();
-        let (mname, model) = match seed % 4 {
-            0 => (
-                "rician",
-                ChannelModel::Rician {
-                    mu: 2.0,
-                    k_factor: 3.0,
-                },
-            ),
-            1 => ("ula", ChannelModel::UlaLos { mu: 2.0 }),
-            2 => ("rayleigh", ChannelModel::Rayleigh { mu: 2.0 }),
-            _ => ("paper", ChannelModel::Paper { mu: 2.0 }),
-        };
-        let h = channels_from_positions(
-            Pose {
-                x: 0.0,
-                y: 0.0,
-                heading: 0.0,
-            },
-            &fvs,
-            4,
-            model,
-            seed,
-        )
-        .expect("valid positions");
-        for scheme in [Scheme::Rsma, Scheme::Mulp, Scheme::Noma] {
-            for rth in [1e6, 1e7] {
-                let mut p = SlotProblem::new(scheme, 5e6, -174.0, 25.0, h.clone(), vec![rth; 4]);
-                p.csit_error = vec![0.02; 4];
-                let mut out = Vec::new();
-                for cone in [RateCone::Exponential, RateCone::SecondOrder] {
-                    let env = |k: &str, d: f64| {
-                        std::env::var(k)
-                            .ok()
-                            .and_then(|v| v.parse().ok())
-                            .unwrap_or(d)
-                    };
-                    let s = SolverSettings::builder()
-                        .rate_cone(cone)
-                        .conic_refinement_max_iter(env("REFINE", 3.0) as u32)
-                        .conic_tolerance(env("CTOL", 1e-6))
-                        .build();
-                    let reps = 5;
-                    let t = Instant::now();
-                    let mut sol = None;
-                    for _ in 0..reps {
-                        sol = Some(solve_slot(&p, &s).expect("solve"));
-                    }
-                    let ms = 1e3 * t.elapsed().as_secs_f64() / reps as f64;
-                    let sol = sol.expect("reps > 0");
-                    out.push((sol.feasible, sol.multicast_bps, sol.total_iterations, ms));
-                }
-                rows.push((mname, scheme, rth, out));
+    for (mname, scheme, rth, p) in cases::study_cases() {
+        let mut out = Vec::new();
+        for cone in [RateCone::Exponential, RateCone::SecondOrder] {
+            let s = SolverSettings::builder()
+                .rate_cone(cone)
+                .conic_refinement_max_iter(cases::env_or("REFINE", 3.0) as u32)
+                .conic_tolerance(cases::env_or("CTOL", 1e-6))
+                .build();
+            let reps = 5;
+            let t = Instant::now();
+            let mut sol = None;
+            for _ in 0..reps {
+                sol = Some(solve_slot(&p, &s).expect("solve"));
             }
+            let ms = 1e3 * t.elapsed().as_secs_f64() / reps as f64;
+            let sol = sol.expect("reps > 0");
+            out.push((sol.feasible, sol.multicast_bps, sol.total_iterations, ms));
         }
+        rows.push((mname, scheme, rth, out));
     }
     println!("| case | scheme | R^th | exp C0 Mbit/s | soc C0 | rel diff | exp it | soc it | exp ms | soc ms | speed-up |");
     println!("|---|---|---|---|---|---|---|---|---|---|---|");

@@ -52,6 +52,17 @@ pub struct Pose {
     pub heading: f64,
 }
 
+impl Pose {
+    /// The LV at the origin heading along +x (the frame the examples and benches use).
+    pub fn origin() -> Self {
+        Pose {
+            x: 0.0,
+            y: 0.0,
+            heading: 0.0,
+        }
+    }
+}
+
 /// Half-wavelength ULA response a_m(theta) = exp(-j pi m sin theta), m = 0..M-1.
 pub fn ula_response(m: usize, theta: f64) -> Vec<C> {
     (0..m)

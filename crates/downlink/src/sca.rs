@@ -309,10 +309,13 @@ fn build(
             t.push(r, split(u), -1.0);
         }
     }
-    // power budget (19f): sum_s pi_s <= 1
+    // power budget (19f): sum_s ||q_s||^2 = sum_s a_s^2 pi_s <= 1. pi_s is the stream power in
+    // units of its current a_s^2, so it is O(1) however weak the stream: in absolute units a
+    // stream at 1e-6 of the budget met error coefficients up to 5e5 in the interference rows,
+    // and Clarabel needed 25-32 interior-point iterations instead of 12-16.
     let r = t.row(1.0);
     for s in 0..st.n_streams {
-        t.push(r, pi(s), 1.0);
+        t.push(r, pi(s), amp[s] * amp[s]);
     }
     // first-order bounds (28-29): th <= 1/v + (S/v)(2 Re(w^H x) - y). theta appears only here
     // and in its rate cone, so it is not a variable: the cone takes this affine bound directly
@@ -382,14 +385,14 @@ fn build(
             let r = t.row(-1.0 / val.xi);
             t.push(r, yv(l), -1.0);
             for &s in &link.error_streams {
-                t.push(r, pi(s), e);
+                t.push(r, pi(s), e * amp[s] * amp[s]);
             }
         }
     }
     let n_nonneg = t.b.len();
     cones.push(SupportedConeT::NonnegativeConeT(n_nonneg));
 
-    // ---- stream powers: pi_s >= a_s^2 ||R x_s||^2 (= ||q_s||^2) ----
+    // ---- stream powers: a_s^2 pi_s >= ||q_s||^2 = a_s^2 ||R x_s||^2, i.e. pi_s >= ||R x_s||^2 ----
     let rdim = st.basis.r;
     for s in 0..st.n_streams {
         let r0 = t.row(1.0);
@@ -401,7 +404,7 @@ fn build(
             let rre = t.row(0.0);
             let rim = t.row(0.0);
             for (a, rja) in st.basis.metric_row(j) {
-                let c = -2.0 * amp[s];
+                let c = -2.0;
                 t.push(rre, xr(s, a), c * rja.re);
                 t.push(rre, xim(s, a), -c * rja.im);
                 t.push(rim, xim(s, a), c * rja.re);
@@ -437,7 +440,7 @@ fn build(
             let r = t.row(off - d);
             t.push(r, yv(l), -1.0);
             for &s in errs {
-                t.push(r, pi(s), e);
+                t.push(r, pi(s), e * amp[s] * amp[s]);
             }
             if let Some((pl, ratio)) = chain {
                 t.push(r, yv(pl), ratio);
@@ -500,7 +503,8 @@ fn build(
     qv[obj] = -1.0;
     if p2 {
         for u in 0..k {
-            qv[pi(st.private_stream(u))] += penalty[u];
+            let s = st.private_stream(u);
+            qv[pi(s)] += penalty[u] * amp[s] * amp[s];
         }
     }
     ConicData {

@@ -108,20 +108,14 @@ fn solve_slot_inner(
         }
     }
     let mut total_iterations = 0;
-    let mut rs_settings = settings.clone();
-    if problem.scheme == Scheme::Rsma && settings.rs_from_mulp {
-        // RS from the MU-LP solution (C_k = 0): RS can never end below MU-LP.
-        let mut mp = np.clone();
-        mp.scheme = Scheme::Mulp;
-        let (best, runs) = multi_start(&mp, &start_list, &penalty, settings, None)?;
-        total_iterations += runs.iter().map(|r| r.iterations).sum::<usize>();
-        if let Some(b) = best {
-            start_list.insert(0, b.q);
-            // the MU-LP optimum counts as one of RS's starts
-            rs_settings.starts = settings.starts.saturating_sub(1);
-        }
-    }
-    let (best, runs) = multi_start(&np, &start_list, &penalty, &rs_settings, cache)?;
+    let (best, runs) = if problem.scheme == Scheme::Rsma && settings.rs_from_mulp {
+        let (best, runs, mulp_iterations) =
+            rs_from_mulp(&np, &start_list, &penalty, settings, cache)?;
+        total_iterations += mulp_iterations;
+        (best, runs)
+    } else {
+        multi_start(&np, &start_list, &penalty, settings, cache)?
+    };
     total_iterations += runs.iter().map(|r| r.iterations).sum::<usize>();
     let starts_tried = runs.len();
     let starts_feasible = runs.iter().filter(|r| r.feasible).count();
@@ -213,6 +207,82 @@ fn physical_penalty(problem: &SlotProblem, pre: &Precoders, settings: &SolverSet
         .sum()
 }
 
+/// RS started from the best MU-LP solution (C_k = 0), so RS never ends below MU-LP, plus RS's
+/// own starts. The MU-LP optimum counts as one of RS's `starts`; when MU-LP is infeasible
+/// RS uses all of its cold starts. The cold starts that do not wait for MU-LP run alongside
+/// it (rayon) when `threads != 1`; the runs are returned in the order of the sequential
+/// scheme (MU-LP optimum, warm starts, cold starts), so the result does not depend on the
+/// thread count. Returns (best RS run, RS runs, MU-LP SCA iterations).
+fn rs_from_mulp(
+    np: &NormalizedProblem,
+    extra: &[Vec<Vec<C>>],
+    penalty: &[f64],
+    settings: &SolverSettings,
+    cache: Option<&mut sca::SolverCache>,
+) -> Result<(Option<ScaRun>, Vec<ScaRun>, usize), DownlinkError> {
+    let mut mp = np.clone();
+    mp.scheme = Scheme::Mulp;
+    if cache.is_some() {
+        // the latency planner's warm-started slot: one start each, in sequence, on its solver
+        let (mulp_best, mulp_runs) = multi_start(&mp, extra, penalty, settings, None)?;
+        let mut list = extra.to_vec();
+        let mut rs_settings = settings.clone();
+        if let Some(b) = mulp_best {
+            list.insert(0, b.q);
+            rs_settings.starts = settings.starts.saturating_sub(1);
+        }
+        let (best, runs) = multi_start(np, &list, penalty, &rs_settings, cache)?;
+        let it = mulp_runs.iter().map(|r| r.iterations).sum();
+        return Ok((best, runs, it));
+    }
+    let st = Structure::new(np);
+    let n_early = settings.starts.saturating_sub(1);
+    let mut early: Vec<Vec<Vec<C>>> = extra
+        .iter()
+        .filter(|q| q.len() == st.n_streams)
+        .cloned()
+        .collect();
+    let n_extra = early.len();
+    early.extend(
+        starts::recipes(np.scheme, n_early)
+            .iter()
+            .map(|r| starts::build(np, r)),
+    );
+    let mulp = || multi_start(&mp, extra, penalty, settings, None);
+    let rs_early = || run_starts(&st, np, early, penalty, settings, None);
+    let (mulp_result, early_runs) = if settings.threads == 1 {
+        (mulp(), rs_early())
+    } else {
+        rayon::join(mulp, rs_early)
+    };
+    let (mulp_best, mulp_runs) = mulp_result?;
+    let mut early_runs = early_runs?;
+    let mulp_iterations = mulp_runs.iter().map(|r| r.iterations).sum();
+    let mut runs = Vec::new();
+    match mulp_best {
+        Some(b) => {
+            runs.extend(run_starts(&st, np, vec![b.q], penalty, settings, None)?);
+            runs.append(&mut early_runs);
+        }
+        None => {
+            // no MU-LP optimum: the cold start it would have replaced is needed after all
+            let n_needed = if n_extra == 0 {
+                settings.starts.max(1)
+            } else {
+                settings.starts
+            };
+            let late: Vec<Vec<Vec<C>>> = starts::recipes(np.scheme, n_needed)
+                .iter()
+                .skip(n_early)
+                .map(|r| starts::build(np, r))
+                .collect();
+            runs.append(&mut early_runs);
+            runs.extend(run_starts(&st, np, late, penalty, settings, None)?);
+        }
+    }
+    Ok((best_run(&runs), runs, mulp_iterations))
+}
+
 fn multi_start(
     np: &NormalizedProblem,
     extra: &[Vec<Vec<C>>],
@@ -235,10 +305,23 @@ fn multi_start(
     for r in starts::recipes(np.scheme, n_cold) {
         list.push(starts::build(np, &r));
     }
+    let runs = run_starts(&st, np, list, penalty, settings, cache)?;
+    Ok((best_run(&runs), runs))
+}
+
+/// The SCA from each start (rayon over starts when `threads != 1`), in the order of `list`.
+fn run_starts(
+    st: &Structure,
+    np: &NormalizedProblem,
+    mut list: Vec<Vec<Vec<C>>>,
+    penalty: &[f64],
+    settings: &SolverSettings,
+    cache: Option<&mut sca::SolverCache>,
+) -> Result<Vec<ScaRun>, DownlinkError> {
     let runs: Vec<Result<ScaRun, DownlinkError>> = if let (Some(c), 1) = (cache, list.len()) {
         // warm-started slot of the latency planner: keep one solver along the run of slots
         vec![sca::run(
-            &st,
+            st,
             np,
             list.pop().expect("one start"),
             penalty,
@@ -251,11 +334,11 @@ fn multi_start(
         // order and on the thread count
         if settings.threads == 1 {
             list.into_iter()
-                .map(|q| sca::run(&st, np, q, penalty, settings, &mut None))
+                .map(|q| sca::run(st, np, q, penalty, settings, &mut None))
                 .collect()
         } else {
             list.into_par_iter()
-                .map(|q| sca::run(&st, np, q, penalty, settings, &mut None))
+                .map(|q| sca::run(st, np, q, penalty, settings, &mut None))
                 .collect()
         }
     } else if settings.threads == 1 || list.len() == 1 {
@@ -263,27 +346,29 @@ fn multi_start(
         // one set-up solver serves every start (the setup is paid once)
         let mut shared: sca::SolverCache = None;
         list.into_iter()
-            .map(|q| sca::run(&st, np, q, penalty, settings, &mut shared))
+            .map(|q| sca::run(st, np, q, penalty, settings, &mut shared))
             .collect()
     } else {
         list.into_par_iter()
             .map_init(
                 || None,
-                |shared, q| sca::run(&st, np, q, penalty, settings, shared),
+                |shared, q| sca::run(st, np, q, penalty, settings, shared),
             )
             .collect()
     };
-    let runs: Vec<ScaRun> = runs.into_iter().collect::<Result<_, _>>()?;
-    let best = runs
-        .iter()
+    runs.into_iter().collect()
+}
+
+/// The feasible run with the largest objective (the last of equals, as `max_by` keeps).
+fn best_run(runs: &[ScaRun]) -> Option<ScaRun> {
+    runs.iter()
         .filter(|r| r.feasible)
         .max_by(|a, b| {
             a.objective
                 .partial_cmp(&b.objective)
                 .unwrap_or(std::cmp::Ordering::Equal)
         })
-        .cloned();
-    Ok((best, runs))
+        .cloned()
 }
 
 fn to_physical(scheme: Scheme, q: &[Vec<C>], sqrt_p: f64) -> Precoders {
