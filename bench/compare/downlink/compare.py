@@ -83,11 +83,13 @@ class Subproblem:
         self.theta = cp.Variable(nl)
         self.y = cp.Variable(nl)
         self.amp = cp.Parameter(n_streams, nonneg=True)
+        self.amp2 = cp.Parameter(n_streams, nonneg=True)
+        # error coefficient e_l * a_i^2 of each error stream (pi is in units of a_i^2, as in sca.rs)
+        self.ea = [cp.Parameter(len(l[3]), nonneg=True) for l in links]
         self.p1 = [cp.Parameter(2 * m) for _ in links]
         self.p2 = cp.Parameter(nl)
         self.p3 = cp.Parameter(nl)
         self.d = cp.Parameter(nl)
-        self.e = cp.Parameter(nl)
         self.L = cp.Parameter(nl)
         self.ratio = cp.Parameter(nl)  # xi_p^n / xi_c^n of chained common links
         self.cre = [[cp.Parameter(2 * m) for _ in (l[2] if l[5] is None else [0])] for l in links]
@@ -97,18 +99,18 @@ class Subproblem:
             cons.append(self.obj >= 0)
         if self.C is not None:
             cons.append(self.C >= 0)
-        cons.append(cp.sum(self.pi) <= 1)
+        cons.append(self.amp2 @ self.pi <= 1)
         for s in range(n_streams):
-            cons.append(cp.sum_squares(cp.multiply(self.amp[s], self.x[s])) <= self.pi[s])
+            cons.append(cp.sum_squares(self.x[s]) <= self.pi[s])
         self.cone_inter = []
         for li, (s, u, inter, errs, dem, chain) in enumerate(links):
             cons.append(self.theta[li] - self.p3[li] <= self.p1[li] @ self.x[s] - self.p2[li] * self.y[li])
             if chain is not None:
                 # xi^c >= xi^p + |g^H q_u|^2 + s ||q_c||^2 (as in sca.rs)
                 inter = [chain[1]]
-                lhs = self.y[li] - self.ratio[li] * self.y[chain[0]] - self.e[li] * self.pi[errs[0]]
+                lhs = self.y[li] - self.ratio[li] * self.y[chain[0]] - self.ea[li][0] * self.pi[errs[0]]
             else:
-                lhs = self.y[li] - self.d[li] - self.e[li] * cp.sum(cp.hstack([self.pi[i] for i in errs]))
+                lhs = self.y[li] - self.d[li] - self.ea[li] @ cp.hstack([self.pi[i] for i in errs])
             self.cone_inter.append(inter)
             if inter:
                 terms = []
@@ -138,6 +140,7 @@ class Subproblem:
         m = self.m
         amp = np.array([max(np.linalg.norm(v), AMP_FLOOR) for v in q])
         self.amp.value = amp
+        self.amp2.value = amp ** 2
         p2 = np.zeros(len(self.links)); p3 = np.zeros(len(self.links))
         d = np.zeros(len(self.links)); e = np.zeros(len(self.links)); L = np.zeros(len(self.links))
         ratio = np.zeros(len(self.links))
@@ -160,6 +163,7 @@ class Subproblem:
             p1[1::2] = 2 * coef * w.imag
             self.p1[li].value = p1
             p2[li] = coef; p3[li] = 1.0 / v; d[li] = 0.0 if chain is not None else 1.0 / xi; e[li] = s_err[u] / xi; L[li] = math.log2(v)
+            self.ea[li].value = np.array([e[li] * amp[i] ** 2 for i in errs])
             for n_i, i in enumerate(inter):
                 c = amp[i] / math.sqrt(xi)  # Rust carries 2c in its rotated cone
                 cre = np.empty(2 * m); cim = np.empty(2 * m)
@@ -168,7 +172,7 @@ class Subproblem:
                 self.cre[li][n_i].value = cre
                 self.cim[li][n_i].value = cim
         self.ratio.value = ratio
-        self.p2.value = p2; self.p3.value = p3; self.d.value = d; self.e.value = e; self.L.value = L
+        self.p2.value = p2; self.p3.value = p3; self.d.value = d; self.L.value = L
         return amp
 
     OPTIONS = {}
