@@ -102,3 +102,71 @@ pub fn load(path: &Path) -> Result<(CheckpointHeader, Vec<f32>), CheckpointError
         .collect();
     Ok((header, params))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A resumed run must log bit-identical metrics, so every f64 must survive the JSON
+    /// header exactly (serde_json needs its `float_roundtrip` feature for that).
+    #[test]
+    fn metrics_survive_a_checkpoint_bit_for_bit() {
+        let mut s: u64 = 0x9E37_79B9_7F4A_7C15;
+        let mut next = || {
+            s ^= s << 13;
+            s ^= s >> 7;
+            s ^= s << 17;
+            // a finite f64 in [0, 4) with a full 53-bit mantissa, like a loss or a time
+            (s >> 11) as f64 / (1u64 << 51) as f64
+        };
+        let metrics: Vec<MetricsRow> = (0..5000)
+            .map(|round| MetricsRow {
+                round,
+                train_loss: next(),
+                val_loss: Some(next()),
+                val_acc: Some(next() / 4.0),
+                test_loss: Some(next() * 1e-3),
+                test_acc: None,
+                elapsed_s: next() * 1e4,
+                compute_s: next() * 1e-5,
+            })
+            .collect();
+        let header = CheckpointHeader {
+            format: 1,
+            config: FedConfig::default(),
+            data_fingerprint: 42,
+            round: metrics.len(),
+            elapsed_s: next(),
+            n_params: 3,
+            metrics,
+        };
+        let dir = std::env::temp_dir().join(format!("rsma-ckpt-test-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).expect("temp dir");
+        let path = dir.join("checkpoint.bin");
+        save(&path, &header, &[1.0, -2.5, f32::MIN_POSITIVE]).expect("save");
+        let (back, params) = load(&path).expect("load");
+        std::fs::remove_dir_all(&dir).ok();
+        assert_eq!(params, vec![1.0, -2.5, f32::MIN_POSITIVE]);
+        let bits = |h: &CheckpointHeader| -> Vec<u64> {
+            h.metrics
+                .iter()
+                .flat_map(|m| {
+                    [
+                        Some(m.train_loss),
+                        m.val_loss,
+                        m.val_acc,
+                        m.test_loss,
+                        m.test_acc,
+                        Some(m.elapsed_s),
+                        Some(m.compute_s),
+                    ]
+                })
+                .map(|v| v.map_or(u64::MAX, f64::to_bits))
+                .collect()
+        };
+        let (a, b) = (bits(&header), bits(&back));
+        let differing = a.iter().zip(&b).filter(|(x, y)| x != y).count();
+        assert_eq!(differing, 0, "{differing} of {} metrics changed", a.len());
+        assert_eq!(back.elapsed_s.to_bits(), header.elapsed_s.to_bits());
+    }
+}
