@@ -41,8 +41,9 @@ pub struct SolverSettings {
     /// It counts as one of RS's `starts` (RS then adds `starts - 1` cold starts, the first of
     /// which puts nearly all power on the common stream).
     pub rs_from_mulp: bool,
-    /// Weight Q_h of the CSIT-error penalty Q_h * sum_k Gamma-hat_k of (20a); 0 disables it.
-    /// The penalty (watts) is subtracted from the per-slot objective C0 in bit/s/Hz.
+    /// Weight Q_h of the CSIT-error penalty Q_h * sum_k Gamma-hat_k / sigma^2 of (20a); 0
+    /// disables it. Gamma-hat is divided by the noise power (docs/MODEL.md), so the penalty is
+    /// dimensionless and is subtracted from the per-slot objective C0 in bit/s/Hz.
     pub q_h: f64,
     /// Parallel starts: 1 = sequential, anything else = rayon's global pool (size it with
     /// RAYON_NUM_THREADS). The latency planner parallelises over slots instead.

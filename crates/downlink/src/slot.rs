@@ -30,7 +30,8 @@ pub struct SlotSolution {
     pub private_bps: Vec<f64>,
     /// Precoders (physical, sqrt(W)); None when infeasible.
     pub precoders: Option<Precoders>,
-    /// The (20a) penalty Q_h sum_k Gamma-hat_k of the returned precoders (0 when Q_h = 0).
+    /// The (20a) penalty Q_h sum_k Gamma-hat_k / sigma^2 of the returned precoders (0 when
+    /// Q_h = 0), in the units of the per-slot objective (bit/s/Hz).
     pub penalty: f64,
     /// SCA iterations of the winning start.
     pub iterations: usize,
@@ -179,22 +180,26 @@ fn solve_slot_inner(
     Ok(sol)
 }
 
-/// Linear cost per unit of normalised private power implementing Q_h Gamma-hat_k of (20a):
-/// Gamma-hat_k = eps_k^2 ||p_k||^2 ||h_k||^2 = eps_k^2 P ||h_k||^2 ||q_k||^2.
+/// Linear cost per unit of normalised private power implementing Q_h Gamma-hat_k / sigma^2 of
+/// (20a) (docs/MODEL.md: Gamma-hat divided by the noise power so that Q_h weighs a
+/// dimensionless number, as in the coupled system):
+/// Gamma-hat_k / sigma^2 = eps_k^2 ||p_k||^2 ||h_k||^2 / sigma^2 = (eps_k^2 P ||h_k||^2 / sigma^2) ||q_k||^2.
 fn penalty_coefficients(problem: &SlotProblem, settings: &SolverSettings) -> Vec<f64> {
-    let p = problem.power_w();
+    let snr = problem.power_w() / problem.noise_power_w();
     problem
         .channels
         .iter()
         .zip(&problem.csit_error)
-        .map(|(h, &e)| settings.q_h * e * e * p * crate::linalg::norm2(h))
+        .map(|(h, &e)| settings.q_h * e * e * snr * crate::linalg::norm2(h))
         .collect()
 }
 
+/// Q_h sum_k Gamma-hat_k / sigma^2 of physical precoders, recomputed from eq 11 (`csit`).
 fn physical_penalty(problem: &SlotProblem, pre: &Precoders, settings: &SolverSettings) -> f64 {
     if settings.q_h == 0.0 {
         return 0.0;
     }
+    let sigma2 = problem.noise_power_w();
     (0..problem.users())
         .map(|u| {
             settings.q_h
@@ -203,6 +208,7 @@ fn physical_penalty(problem: &SlotProblem, pre: &Precoders, settings: &SolverSet
                     crate::linalg::norm2(&pre.private[u]),
                     &problem.channels[u],
                 )
+                / sigma2
         })
         .sum()
 }

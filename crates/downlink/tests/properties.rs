@@ -564,3 +564,47 @@ fn least_private_powers_meet_demands_exactly() {
         );
     }
 }
+
+#[test]
+fn q_h_penalty_trades_private_power_for_c0() {
+    // (20a) as a per-slot option: C0 - Q_h sum_k Gamma-hat_k / sigma^2 (docs/model/downlink.md).
+    // NOMA, whose every stream carries the model, uses the whole budget without the penalty;
+    // (RS and MU-LP already give their privates little more than the demand-meeting power.)
+    let h = rayleigh(3, 4, 11, 10.0);
+    let mut p = SlotProblem::new(Scheme::Noma, B, N0, P, h, vec![1e6; 3]);
+    p.csit_error = vec![0.05; 3];
+    let private_w = |s: &rsma_downlink::SlotSolution| -> f64 {
+        let pre = s.precoders.as_ref().expect("feasible");
+        pre.private
+            .iter()
+            .map(|v| v.iter().map(|c| c.norm_sqr()).sum::<f64>())
+            .sum()
+    };
+    let plain = solve_slot(&p, &SolverSettings::default()).unwrap();
+    assert!(plain.feasible);
+    assert_eq!(plain.penalty, 0.0);
+    let q_h = 1e-5;
+    let s = SolverSettings::builder().q_h(q_h).build();
+    let pen = solve_slot(&p, &s).unwrap();
+    assert!(pen.feasible);
+    check_consistent(&p, &pen);
+    // the reported penalty is eq 11's Gamma-hat over the noise power, recomputed here
+    let pre = pen.precoders.as_ref().unwrap();
+    let want: f64 = (0..3)
+        .map(|k| {
+            let pk: f64 = pre.private[k].iter().map(|c| c.norm_sqr()).sum();
+            let hk: f64 = p.channels[k].iter().map(|c| c.norm_sqr()).sum();
+            q_h * 0.05f64.powi(2) * pk * hk / p.noise_power_w()
+        })
+        .sum();
+    assert!(rel(pen.penalty, want) < 1e-9, "{} vs {want}", pen.penalty);
+    assert!(
+        pen.penalty > 1e-2,
+        "the test weight must matter: {}",
+        pen.penalty
+    );
+    // the penalty leaves power unused and costs multicast rate
+    assert!(private_w(&plain) > 0.99 * p.power_w());
+    assert!(private_w(&pen) < 0.9 * private_w(&plain));
+    assert!(pen.multicast_bps <= plain.multicast_bps * (1.0 + 1e-6));
+}
