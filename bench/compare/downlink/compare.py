@@ -248,8 +248,14 @@ def solve_case(case, settings, subs_cache):
     starts = [[np.array([complex(a, b) for a, b in v]) for v in st] for st in case["starts"]]
 
     def subs(sch):
+        # with a cache, the second solve of a case re-uses the compiled (DPP) problems
+        if subs_cache is not None and sch in subs_cache:
+            return subs_cache[sch]
         n_streams, links = structure(sch, g)
-        return {ph: Subproblem(sch, k, m, n_streams, links, ph, rth, settings["demand_margin"]) for ph in (False, True)}
+        made = {ph: Subproblem(sch, k, m, n_streams, links, ph, rth, settings["demand_margin"]) for ph in (False, True)}
+        if subs_cache is not None:
+            subs_cache[sch] = made
+        return made
 
     t0 = time.perf_counter()
     c0_cpu = time.process_time()
@@ -290,13 +296,20 @@ def main():
     Subproblem.OPTIONS = dict(tol_gap_abs=t, tol_gap_rel=t, tol_feas=t, max_iter=settings["conic_max_iter"],
                               iterative_refinement_max_iter=settings["conic_refinement_max_iter"],
                               iterative_refinement_reltol=settings["conic_refinement_reltol"])
-    print(f"{'case':<18} {'rust ms':>9} {'cvxpy ms':>10} {'ratio':>7} {'rust cpu':>9} {'py cpu':>9} {'cpu ratio':>9} {'it rs':>6} {'it py':>6} {'C0 rust':>10} {'C0 cvxpy':>10} {'rel diff':>9}")
-    ratios = []; diffs = []; cpu_ratios = []; same_it = []
+    print(f"{'case':<18} {'rust ms':>9} {'cvxpy ms':>10} {'ratio':>7} {'rust cpu':>9} {'py cpu':>9} {'cpu ratio':>9} {'it rs':>6} {'it py':>6} {'C0 rust':>10} {'C0 cvxpy':>10} {'rel diff':>9}"
+          f" {'py warm':>8} {'w ratio':>7} {'rs pool':>8} {'p ratio':>7}")
+    ratios = []; diffs = []; cpu_ratios = []; same_it = []; warm_ratios = []; pool_ratios = []
     for case in data["cases"]:
         feas, c0, secs, its, cpu = solve_case(case, settings, None)
+        # warm: the same case again on the problems compiled by a first solve
+        cache = {}
+        solve_case(case, settings, cache)
+        _, _, warm, _, _ = solve_case(case, settings, cache)
         r = case["rust"]
         ratio = secs / r["median_seconds"]
         ratios.append(ratio)
+        warm_ratios.append(warm / r["median_seconds"])
+        pool_ratios.append(secs / r["median_seconds_pool"])
         if abs(r["sca_iterations_total"] - its) <= 2:
             same_it.append(ratio)
         rcpu = r.get("cpu_seconds")
@@ -310,7 +323,8 @@ def main():
         else:
             dtxt = f"feas {r['feasible']}/{feas}"
         print(f"{case['name']:<18} {r['median_seconds']*1e3:9.2f} {secs*1e3:10.1f} {ratio:7.1f} {(rcpu or float('nan'))*1e3:9.2f} {cpu*1e3:9.1f} {cpu_ratio:9.1f} {r['sca_iterations_total']:6d} {its:6d} "
-              f"{r['c0'] if r['feasible'] else float('nan'):10.5f} {c0 if feas else float('nan'):10.5f} {dtxt:>9}")
+              f"{r['c0'] if r['feasible'] else float('nan'):10.5f} {c0 if feas else float('nan'):10.5f} {dtxt:>9}"
+              f" {warm*1e3:8.1f} {warm_ratios[-1]:7.1f} {r['median_seconds_pool']*1e3:8.2f} {pool_ratios[-1]:7.1f}")
     gm = math.exp(sum(math.log(x) for x in ratios) / len(ratios))
     print(f"geometric-mean speed-up of Rust over CVXPY: {gm:.1f}x (min {min(ratios):.1f}x, max {max(ratios):.1f}x)")
     if same_it:
@@ -320,10 +334,18 @@ def main():
         gc = math.exp(sum(math.log(x) for x in cpu_ratios) / len(cpu_ratios))
         print(f"geometric-mean CPU-time speed-up: {gc:.1f}x (min {min(cpu_ratios):.1f}x, max {max(cpu_ratios):.1f}x)"
               " - insensitive to other jobs on a shared machine")
+    gw = math.exp(sum(math.log(x) for x in warm_ratios) / len(warm_ratios))
+    print(f"geometric-mean speed-up over CVXPY re-solving on problems it had compiled (no DPP compilation): {gw:.1f}x"
+          f" (min {min(warm_ratios):.1f}x, max {max(warm_ratios):.1f}x)")
+    gp = math.exp(sum(math.log(x) for x in pool_ratios) / len(pool_ratios))
+    threads = data["cases"][0]["rust"]["pool_threads"]
+    print(f"geometric-mean wall-clock speed-up with Rust's starts on its rayon pool ({threads} threads, as `rsma-iov downlink solve`"
+          f" runs them) over sequential CVXPY with compilation: {gp:.1f}x (min {min(pool_ratios):.1f}x, max {max(pool_ratios):.1f}x)")
     if diffs:
         print(f"C0 (Rust - CVXPY)/CVXPY: min {min(diffs):+.2e}, max {max(diffs):+.2e}")
-    print("note: CVXPY times include one DPP compilation per scheme/phase per case (the first solve);"
-          " Rust times are medians of repeated whole solves (starts sequential, 1 thread).")
+    print("note: the first CVXPY column includes one DPP compilation per scheme/phase per case (the first solve);"
+          " 'py warm' re-solves on the compiled problems. Rust times are medians of repeated whole solves"
+          " (starts sequential on 1 thread; 'rs pool' on rayon's pool).")
 
 
 if __name__ == "__main__":

@@ -91,6 +91,21 @@ fn main() {
                 _ => None,
             };
             times.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            // the same solves with the starts over rayon's pool, as `rsma-iov downlink solve`
+            // runs them (identical results: test `results_do_not_depend_on_threads`)
+            let pooled = SolverSettings {
+                threads: 0,
+                ..settings.clone()
+            };
+            solve_slot(&p, &pooled).unwrap();
+            let mut times_pool = Vec::with_capacity(reps);
+            for _ in 0..reps {
+                let t = Instant::now();
+                let s = solve_slot(&p, &pooled).unwrap();
+                times_pool.push(t.elapsed().as_secs_f64());
+                assert_eq!(s.multicast_bps, sol.multicast_bps, "thread-independent results");
+            }
+            times_pool.sort_by(|a, b| a.partial_cmp(b).unwrap());
             cases.push(json!({
                 "name": format!("{name}-{}", scheme.name()),
                 "scheme": scheme.name(),
@@ -103,6 +118,8 @@ fn main() {
                     "feasible": sol.feasible,
                     "c0": sol.multicast_bps / p.bandwidth_hz,
                     "median_seconds": times[times.len() / 2],
+                    "median_seconds_pool": times_pool[times_pool.len() / 2],
+                    "pool_threads": rayon::current_num_threads(),
                     "cpu_seconds": cpu,
                     "sca_iterations_total": sol.total_iterations,
                 }
