@@ -203,6 +203,7 @@ def run_sca(scheme, g, s_err, rth, start, sub, settings):
     phase2 = feas or scheme == "noma"
     value = c0 if phase2 else -math.inf
     its = 0
+    beta = 1.0
     failed = False
     for it in range(settings["max_sca_iterations"]):
         sp = sub[phase2]
@@ -232,7 +233,20 @@ def run_sca(scheme, g, s_err, rth, start, sub, settings):
             if (scheme != "noma" and not feasn) or c0n < value - 1e-9 * max(abs(value), 1.0):
                 break
             done = abs(c0n - value) <= tol * max(abs(c0n), 1.0)
+            prev_q = q
             q = qn; value = c0n
+            if not done and settings["extrapolation"]:
+                # as sca.rs: q + beta (q - prev), kept only if it meets the demands and helps
+                qe = [a + beta * (a - b) for a, b in zip(q, prev_q)]
+                tot = sum(np.vdot(v, v).real for v in qe)
+                if tot > 1:
+                    qe = [v / math.sqrt(tot) for v in qe]
+                c0e, feas_e = point_objective(scheme, g, s_err, rth, links, qe, margin)
+                if (scheme == "noma" or feas_e) and c0e > value:
+                    q = qe; value = c0e
+                    beta = min(2.0 * beta, 8.0)
+                else:
+                    beta = 1.0
             if done:
                 break
     c0, feas = point_objective(scheme, g, s_err, rth, links, q, 0.0)

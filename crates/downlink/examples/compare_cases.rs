@@ -103,7 +103,10 @@ fn main() {
                 let t = Instant::now();
                 let s = solve_slot(&p, &pooled).unwrap();
                 times_pool.push(t.elapsed().as_secs_f64());
-                assert_eq!(s.multicast_bps, sol.multicast_bps, "thread-independent results");
+                assert_eq!(
+                    s.multicast_bps, sol.multicast_bps,
+                    "thread-independent results"
+                );
             }
             times_pool.sort_by(|a, b| a.partial_cmp(b).unwrap());
             cases.push(json!({
@@ -130,6 +133,7 @@ fn main() {
         "settings": {
             "max_sca_iterations": settings.max_sca_iterations,
             "tolerance": settings.tolerance,
+            "extrapolation": settings.extrapolation,
             "demand_margin": settings.demand_margin,
             "rs_from_mulp": settings.rs_from_mulp,
             "conic_tolerance": settings.conic_tolerance,

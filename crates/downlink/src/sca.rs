@@ -645,6 +645,26 @@ fn candidate(st: &Structure, x: &[f64], amp: &[f64]) -> Vec<Vec<C>> {
     qn
 }
 
+/// Largest extrapolation factor: beta doubles after each successful extrapolation (from 1) and
+/// falls back to 1 after a failed one (4, 8, 16 and 64 measured alike on the study cases).
+const EXTRAPOLATION_MAX: f64 = 8.0;
+
+/// `q + beta (q - prev)`, scaled into the power budget.
+fn extrapolate(prev: &[Vec<C>], q: &[Vec<C>], beta: f64) -> Vec<Vec<C>> {
+    let mut out: Vec<Vec<C>> = q
+        .iter()
+        .zip(prev)
+        .map(|(a, b)| a.iter().zip(b).map(|(x, y)| x + (x - y) * beta).collect())
+        .collect();
+    let total: f64 = out.iter().map(|v| norm2(v)).sum();
+    if total > 1.0 {
+        let f = total.sqrt();
+        out.iter_mut()
+            .for_each(|v| v.iter_mut().for_each(|c| *c /= f));
+    }
+    out
+}
+
 fn run_inner(
     st: &Structure,
     np: &NormalizedProblem,
@@ -685,6 +705,7 @@ fn run_inner(
         ..settings.clone()
     };
     let mut equilibrated: Option<SolverCache> = None;
+    let mut beta = 1.0;
     for it in 0..settings.max_sca_iterations {
         let data = build(
             st,
@@ -762,8 +783,23 @@ fn run_inner(
                     break; // numerical trouble: keep the last good point
                 }
                 let done = (vn - value).abs() <= settings.tolerance * vn.abs().max(1.0);
-                q = qn;
+                let prev_q = std::mem::replace(&mut q, qn);
                 value = vn;
+                // Extrapolation (accepted only if it helps, so the SCA stays monotone and every
+                // iterate feasible; the next surrogate is built at the accepted point): on the
+                // slow linear tails of hard cases the steps keep one direction.
+                if !done && settings.extrapolation {
+                    let qe = extrapolate(&prev_q, &q, beta);
+                    let (c0e, feas_e) = point_objective(st, np, &qe, margin);
+                    let ve = penalised(st, &qe, c0e, penalty);
+                    if (st.scheme == Scheme::Noma || feas_e) && ve > value {
+                        q = qe;
+                        value = ve;
+                        beta = (2.0 * beta).min(EXTRAPOLATION_MAX);
+                    } else {
+                        beta = 1.0;
+                    }
+                }
                 log.push(IterationLog { phase: 2, value });
                 if done {
                     break;

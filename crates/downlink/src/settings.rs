@@ -34,6 +34,11 @@ pub struct SolverSettings {
     /// Stopping rule of Algorithm 2: stop when the objective (bit/s/Hz) changes by less than
     /// `tolerance * max(1, |objective|)` between two iterations.
     pub tolerance: f64,
+    /// After each accepted SCA step q_n -> q_{n+1}, also try q_{n+1} + beta (q_{n+1} - q_n)
+    /// (beta = 1, 2, 4, 8 while it keeps succeeding) and keep it when the from-scratch rates
+    /// meet the demands and the objective is higher. The SCA stays monotone; hard cases (MU-LP
+    /// infeasible, demands near capacity) need 30-60% fewer SCA iterations.
+    pub extrapolation: bool,
     /// Number of deterministic cold starts (see [`crate::starts`]). 0 is allowed only with
     /// warm starts ([`crate::solve_slot_with_starts`]); `solve_slot` uses at least 1.
     pub starts: usize,
@@ -76,6 +81,7 @@ impl Default for SolverSettings {
         SolverSettings {
             max_sca_iterations: 60,
             tolerance: 1e-5,
+            extrapolation: true,
             starts: 2,
             rs_from_mulp: true,
             q_h: 0.0,
@@ -119,6 +125,7 @@ macro_rules! setter {
 impl SolverSettingsBuilder {
     setter!(max_sca_iterations, usize);
     setter!(tolerance, f64);
+    setter!(extrapolation, bool);
     setter!(starts, usize);
     setter!(rs_from_mulp, bool);
     setter!(q_h, f64);

@@ -608,3 +608,35 @@ fn q_h_penalty_trades_private_power_for_c0() {
     assert!(private_w(&pen) < 0.9 * private_w(&plain));
     assert!(pen.multicast_bps <= plain.multicast_bps * (1.0 + 1e-6));
 }
+
+#[test]
+fn extrapolation_shortens_slow_tails_without_losing_c0() {
+    // The paper model at 10 Mbit/s: MU-LP infeasible, RS crawls along a slow linear tail.
+    let h = platoon(ChannelModel::Paper { mu: 2.0 }, 4);
+    let mut p = SlotProblem::new(Scheme::Rsma, B, N0, P, h, vec![1e7; 4]);
+    p.csit_error = vec![0.02; 4];
+    let off = solve_slot(&p, &SolverSettings::builder().extrapolation(false).build()).unwrap();
+    let on = solve_slot(&p, &SolverSettings::default()).unwrap();
+    assert!(off.feasible && on.feasible);
+    check_consistent(&p, &on);
+    assert!(
+        on.multicast_bps >= off.multicast_bps * (1.0 - 1e-5),
+        "{} vs {}",
+        on.multicast_bps,
+        off.multicast_bps
+    );
+    assert!(
+        on.total_iterations < off.total_iterations,
+        "{} vs {} SCA iterations",
+        on.total_iterations,
+        off.total_iterations
+    );
+    // every logged objective of the winning run still rises (monotone SCA)
+    for w in on
+        .log
+        .windows(2)
+        .filter(|w| w[0].phase == 2 && w[1].phase == 2)
+    {
+        assert!(w[1].value >= w[0].value - 1e-9 * w[0].value.abs().max(1.0));
+    }
+}

@@ -41,6 +41,7 @@ pub fn study_cases() -> Vec<(&'static str, Scheme, f64, SlotProblem)> {
 }
 
 /// Read a numeric environment variable, or the default.
+#[allow(dead_code)]
 pub fn env_or(k: &str, d: f64) -> f64 {
     std::env::var(k)
         .ok()
