@@ -1,9 +1,7 @@
 //! The SCA without (A) and with (B) its extrapolation step on the 48 study cases: C0, SCA
 //! iterations and time per slot (docs/design/downlink.md).
 //! `cargo run --release -p rsma-downlink --example extrapolation`
-use std::time::Instant;
-
-use rsma_downlink::{solve_slot, SolverSettings};
+use rsma_downlink::SolverSettings;
 
 #[path = "common/cases.rs"]
 mod cases;
@@ -15,15 +13,7 @@ fn main() {
         let mut out = Vec::new();
         for on in [false, true] {
             let s = SolverSettings::builder().extrapolation(on).build();
-            let reps = 3;
-            let t = Instant::now();
-            let mut sol = None;
-            for _ in 0..reps {
-                sol = Some(solve_slot(&p, &s).expect("solve"));
-            }
-            let ms = 1e3 * t.elapsed().as_secs_f64() / reps as f64;
-            let sol = sol.expect("reps > 0");
-            out.push((sol.feasible, sol.multicast_bps, sol.total_iterations, ms));
+            out.push(cases::timed(&p, &s, 3));
         }
         let (a, b) = (out[0], out[1]);
         let rel = if a.0 && b.0 { (b.1 - a.1) / a.1 } else { 0.0 };

@@ -1,9 +1,7 @@
 //! Exponential-cone (eqs 24a/26b as printed) against second-order-cone (log-form minorant)
 //! subproblems on the same cases: C0, SCA iterations and time per slot (docs/design/downlink.md).
 //! `cargo run --release -p rsma-downlink --example rate_cone`
-use std::time::Instant;
-
-use rsma_downlink::{solve_slot, RateCone, SolverSettings};
+use rsma_downlink::{RateCone, SolverSettings};
 
 #[path = "common/cases.rs"]
 mod cases;
@@ -18,15 +16,7 @@ fn main() {
                 .conic_refinement_max_iter(cases::env_or("REFINE", 3.0) as u32)
                 .conic_tolerance(cases::env_or("CTOL", 1e-6))
                 .build();
-            let reps = 5;
-            let t = Instant::now();
-            let mut sol = None;
-            for _ in 0..reps {
-                sol = Some(solve_slot(&p, &s).expect("solve"));
-            }
-            let ms = 1e3 * t.elapsed().as_secs_f64() / reps as f64;
-            let sol = sol.expect("reps > 0");
-            out.push((sol.feasible, sol.multicast_bps, sol.total_iterations, ms));
+            out.push(cases::timed(&p, &s, 5));
         }
         rows.push((mname, scheme, rth, out));
     }

@@ -3,19 +3,15 @@
 use rsma_downlink::channel::{channels_from_positions, ChannelModel, Pose};
 use rsma_downlink::{solve_slot, Scheme, SlotProblem, SolverSettings};
 
+#[path = "common/cases.rs"]
+mod cases;
+
 fn main() {
     let mut worst = vec![0.0f64; 7];
     let mut mean = vec![0.0f64; 7];
     let mut n = 0;
     for seed in 0..8u64 {
-        let fvs: Vec<(f64, f64)> = (0..4)
-            .map(|i| {
-                (
-                    -10.0 - 10.0 * i as f64 - 1.5 * seed as f64,
-                    [0.0, 3.7, -3.7, 0.0][i],
-                )
-            })
-            .collect();
+        let fvs = cases::study_positions(seed);
         let model = if seed % 2 == 0 {
             ChannelModel::Rician {
                 mu: 2.0,
@@ -24,18 +20,7 @@ fn main() {
         } else {
             ChannelModel::UlaLos { mu: 2.0 }
         };
-        let h = channels_from_positions(
-            Pose {
-                x: 0.0,
-                y: 0.0,
-                heading: 0.0,
-            },
-            &fvs,
-            4,
-            model,
-            seed,
-        )
-        .unwrap();
+        let h = channels_from_positions(Pose::origin(), &fvs, 4, model, seed).unwrap();
         for (scheme, rth) in [
             (Scheme::Rsma, 1e6),
             (Scheme::Mulp, 1e6),
