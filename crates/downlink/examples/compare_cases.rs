@@ -77,38 +77,35 @@ fn main() {
             let st = starts_of(scheme);
             // RS first runs the MU-LP multi-start (its own recipes) and starts from its best
             let mulp_st = starts_of(Scheme::Mulp);
-            // warm-up, then the median of `reps` solves
-            let mut sol = solve_slot(&p, &settings).unwrap();
-            let mut times = Vec::with_capacity(reps);
-            let cpu0 = thread_cpu_seconds();
-            for _ in 0..reps {
-                let t = Instant::now();
-                sol = solve_slot(&p, &settings).unwrap();
-                times.push(t.elapsed().as_secs_f64());
-            }
-            let cpu = match (cpu0, thread_cpu_seconds()) {
-                (Some(a), Some(b)) => Some((b - a) / reps as f64),
-                _ => None,
+            // warm-up, then `reps` solves: (last solution, median seconds, mean thread CPU seconds)
+            let median_of = |s: &SolverSettings| {
+                let mut sol = solve_slot(&p, s).unwrap();
+                let mut times = Vec::with_capacity(reps);
+                let cpu0 = thread_cpu_seconds();
+                for _ in 0..reps {
+                    let t = Instant::now();
+                    sol = solve_slot(&p, s).unwrap();
+                    times.push(t.elapsed().as_secs_f64());
+                }
+                let cpu = match (cpu0, thread_cpu_seconds()) {
+                    (Some(a), Some(b)) => Some((b - a) / reps as f64),
+                    _ => None,
+                };
+                times.sort_by(|a, b| a.partial_cmp(b).unwrap());
+                (sol, times[times.len() / 2], cpu)
             };
-            times.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            let (sol, median, cpu) = median_of(&settings);
             // the same solves with the starts over rayon's pool, as `rsma-iov downlink solve`
             // runs them (identical results: test `results_do_not_depend_on_threads`)
             let pooled = SolverSettings {
                 threads: 0,
                 ..settings.clone()
             };
-            solve_slot(&p, &pooled).unwrap();
-            let mut times_pool = Vec::with_capacity(reps);
-            for _ in 0..reps {
-                let t = Instant::now();
-                let s = solve_slot(&p, &pooled).unwrap();
-                times_pool.push(t.elapsed().as_secs_f64());
-                assert_eq!(
-                    s.multicast_bps, sol.multicast_bps,
-                    "thread-independent results"
-                );
-            }
-            times_pool.sort_by(|a, b| a.partial_cmp(b).unwrap());
+            let (sol_pool, median_pool, _) = median_of(&pooled);
+            assert_eq!(
+                sol_pool.multicast_bps, sol.multicast_bps,
+                "thread-independent results"
+            );
             cases.push(json!({
                 "name": format!("{name}-{}", scheme.name()),
                 "scheme": scheme.name(),
@@ -120,8 +117,8 @@ fn main() {
                 "rust": {
                     "feasible": sol.feasible,
                     "c0": sol.multicast_bps / p.bandwidth_hz,
-                    "median_seconds": times[times.len() / 2],
-                    "median_seconds_pool": times_pool[times_pool.len() / 2],
+                    "median_seconds": median,
+                    "median_seconds_pool": median_pool,
                     "pool_threads": rayon::current_num_threads(),
                     "cpu_seconds": cpu,
                     "sca_iterations_total": sol.total_iterations,

@@ -555,6 +555,18 @@ fn conic_settings(s: &SolverSettings) -> DefaultSettings<f64> {
         .expect("static Clarabel settings are valid")
 }
 
+/// From-scratch (C0, demands met, penalised objective) of a candidate.
+fn evaluate_point(
+    st: &Structure,
+    np: &NormalizedProblem,
+    q: &[Vec<C>],
+    margin: f64,
+    penalty: &[f64],
+) -> (f64, bool, f64) {
+    let (c0, feasible) = point_objective(st, np, q, margin);
+    (c0, feasible, penalised(st, q, c0, penalty))
+}
+
 fn penalised(st: &Structure, q: &[Vec<C>], c0: f64, penalty: &[f64]) -> f64 {
     c0 - (0..st.k)
         .map(|u| penalty[u] * norm2(&q[st.private_stream(u)]))
@@ -635,14 +647,18 @@ fn solve_cached(
 
 /// The precoders of a subproblem solution, scaled into the budget (solver tolerance).
 fn candidate(st: &Structure, x: &[f64], amp: &[f64]) -> Vec<Vec<C>> {
-    let mut qn = st.precoders_from(x, amp);
-    let total: f64 = qn.iter().map(|v| norm2(v)).sum();
+    into_budget(st.precoders_from(x, amp))
+}
+
+/// Scale normalised precoders whose total power exceeds the budget (1) back onto it.
+fn into_budget(mut q: Vec<Vec<C>>) -> Vec<Vec<C>> {
+    let total: f64 = q.iter().map(|v| norm2(v)).sum();
     if total > 1.0 {
         let f = total.sqrt();
-        qn.iter_mut()
+        q.iter_mut()
             .for_each(|v| v.iter_mut().for_each(|c| *c /= f));
     }
-    qn
+    q
 }
 
 /// Largest extrapolation factor: beta doubles after each successful extrapolation (from 1) and
@@ -651,18 +667,12 @@ const EXTRAPOLATION_MAX: f64 = 8.0;
 
 /// `q + beta (q - prev)`, scaled into the power budget.
 fn extrapolate(prev: &[Vec<C>], q: &[Vec<C>], beta: f64) -> Vec<Vec<C>> {
-    let mut out: Vec<Vec<C>> = q
-        .iter()
-        .zip(prev)
-        .map(|(a, b)| a.iter().zip(b).map(|(x, y)| x + (x - y) * beta).collect())
-        .collect();
-    let total: f64 = out.iter().map(|v| norm2(v)).sum();
-    if total > 1.0 {
-        let f = total.sqrt();
-        out.iter_mut()
-            .for_each(|v| v.iter_mut().for_each(|c| *c /= f));
-    }
-    out
+    into_budget(
+        q.iter()
+            .zip(prev)
+            .map(|(a, b)| a.iter().zip(b).map(|(x, y)| x + (x - y) * beta).collect())
+            .collect(),
+    )
 }
 
 fn run_inner(
@@ -676,14 +686,8 @@ fn run_inner(
 ) -> Result<ScaRun, DownlinkError> {
     let margin = settings.demand_margin;
     // Components outside range(H) only cost power: drop them (never lowers a rate).
-    let mut q: Vec<Vec<C>> = start.iter().map(|v| st.basis.project(v)).collect();
     // Power budget: scale a start that exceeds it (starts are built to use it exactly).
-    let total: f64 = q.iter().map(|v| norm2(v)).sum();
-    if total > 1.0 {
-        let f = total.sqrt();
-        q.iter_mut()
-            .for_each(|v| v.iter_mut().for_each(|c| *c /= f));
-    }
+    let mut q = into_budget(start.iter().map(|v| st.basis.project(v)).collect());
     let (c0, feas) = point_objective(st, np, &q, margin);
     let mut phase = if feas || st.scheme == Scheme::Noma {
         Phase::Objective
@@ -723,8 +727,7 @@ fn run_inner(
         // from-scratch evaluation of a candidate: (C0, demands met, penalised objective, and
         // whether phase 2 may accept it: demands met (NOMA: always) and no lower objective)
         let judge = |qn: &[Vec<C>]| {
-            let (c0n, feasn) = point_objective(st, np, qn, margin);
-            let vn = penalised(st, qn, c0n, penalty);
+            let (c0n, feasn, vn) = evaluate_point(st, np, qn, margin, penalty);
             let acceptable =
                 (st.scheme == Scheme::Noma || feasn) && vn >= value - 1e-9 * value.abs().max(1.0);
             (c0n, feasn, vn, acceptable)
@@ -790,8 +793,7 @@ fn run_inner(
                 // slow linear tails of hard cases the steps keep one direction.
                 if !done && settings.extrapolation {
                     let qe = extrapolate(&prev_q, &q, beta);
-                    let (c0e, feas_e) = point_objective(st, np, &qe, margin);
-                    let ve = penalised(st, &qe, c0e, penalty);
+                    let (_, feas_e, ve) = evaluate_point(st, np, &qe, margin, penalty);
                     if (st.scheme == Scheme::Noma || feas_e) && ve > value {
                         q = qe;
                         value = ve;

@@ -228,26 +228,9 @@ fn rs_from_mulp(
 ) -> Result<(Option<ScaRun>, Vec<ScaRun>, usize), DownlinkError> {
     let mut mp = np.clone();
     mp.scheme = Scheme::Mulp;
-    if cache.is_some() {
-        // the latency planner's warm-started slot: one start each, in sequence, on its solver
-        let (mulp_best, mulp_runs) = multi_start(&mp, extra, penalty, settings, None)?;
-        let mut list = extra.to_vec();
-        let mut rs_settings = settings.clone();
-        if let Some(b) = mulp_best {
-            list.insert(0, b.q);
-            rs_settings.starts = settings.starts.saturating_sub(1);
-        }
-        let (best, runs) = multi_start(np, &list, penalty, &rs_settings, cache)?;
-        let it = mulp_runs.iter().map(|r| r.iterations).sum();
-        return Ok((best, runs, it));
-    }
     let st = Structure::new(np);
     let n_early = settings.starts.saturating_sub(1);
-    let mut early: Vec<Vec<Vec<C>>> = extra
-        .iter()
-        .filter(|q| q.len() == st.n_streams)
-        .cloned()
-        .collect();
+    let mut early = fitting_starts(extra, st.n_streams);
     let n_extra = early.len();
     early.extend(
         starts::recipes(np.scheme, n_early)
@@ -267,7 +250,8 @@ fn rs_from_mulp(
     let mut runs = Vec::new();
     match mulp_best {
         Some(b) => {
-            runs.extend(run_starts(&st, np, vec![b.q], penalty, settings, None)?);
+            // one start: the latency planner's solver (`cache`) serves it along a run of slots
+            runs.extend(run_starts(&st, np, vec![b.q], penalty, settings, cache)?);
             runs.append(&mut early_runs);
         }
         None => {
@@ -297,11 +281,7 @@ fn multi_start(
     cache: Option<&mut sca::SolverCache>,
 ) -> Result<(Option<ScaRun>, Vec<ScaRun>), DownlinkError> {
     let st = Structure::new(np);
-    let mut list: Vec<Vec<Vec<C>>> = extra
-        .iter()
-        .filter(|q| q.len() == st.n_streams)
-        .cloned()
-        .collect();
+    let mut list = fitting_starts(extra, st.n_streams);
     // no cold starts only makes sense with warm starts (see `solve_slot_with_starts`)
     let n_cold = if list.is_empty() {
         settings.starts.max(1)
@@ -313,6 +293,15 @@ fn multi_start(
     }
     let runs = run_starts(&st, np, list, penalty, settings, cache)?;
     Ok((best_run(&runs), runs))
+}
+
+/// The extra starts with this structure's number of streams.
+fn fitting_starts(extra: &[Vec<Vec<C>>], n_streams: usize) -> Vec<Vec<Vec<C>>> {
+    extra
+        .iter()
+        .filter(|q| q.len() == n_streams)
+        .cloned()
+        .collect()
 }
 
 /// The SCA from each start (rayon over starts when `threads != 1`), in the order of `list`.
