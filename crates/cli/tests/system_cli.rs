@@ -70,3 +70,64 @@ fn bad_sweeps_fail_cleanly() {
     let (ok, err) = rsma(&["sweep", "--config", &path, "--shard", "2/2"]);
     assert!(!ok && err.contains("--shard"), "{err}");
 }
+
+/// Issue 14: a run whose downlink slots stop at the SCA iteration cap says so in summary.json
+/// and on stderr, exits 0 without `--strict` and non-zero with it.
+#[test]
+fn run_strict_fails_on_an_sca_iteration_limit() {
+    let config = write(
+        "strict.toml",
+        "[scenario]\nvehicles = 3\nsteps = 8\n[downlink]\nschemes = [\"rsma\"]\nmodel_bits = 1e6\n\
+         max_sca_iterations = 1\n[bcd]\ncoupling = false\n[feel]\nenabled = false\n",
+    );
+    let dir = std::env::temp_dir().join(format!("rsma-strict-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let lax = dir.join("lax");
+    let (ok, err) = rsma(&["run", "--config", &config, "--out", lax.to_str().unwrap()]);
+    assert!(ok, "without --strict the run succeeds: {err}");
+    assert!(
+        err.contains("iteration_limit"),
+        "stderr names the status: {err}"
+    );
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(lax.join("summary.json")).unwrap()).unwrap();
+    let listed = summary["schemes"]["rsma"]["nonconverged"]
+        .as_array()
+        .expect("nonconverged list");
+    assert!(
+        listed
+            .iter()
+            .any(|l| l.as_str().is_some_and(|s| s.contains("iteration_limit"))),
+        "summary.json lists the capped slots: {listed:?}"
+    );
+    let strict = dir.join("strict");
+    let (ok, err) = rsma(&[
+        "run",
+        "--config",
+        &config,
+        "--out",
+        strict.to_str().unwrap(),
+        "--strict",
+    ]);
+    assert!(
+        !ok,
+        "--strict turns the iteration limit into a failure: {err}"
+    );
+    assert!(err.contains("--strict"), "{err}");
+    // The default cap converges on the same case: --strict then succeeds.
+    let converged = write(
+        "converged.toml",
+        "[scenario]\nvehicles = 3\nsteps = 8\n[downlink]\nschemes = [\"rsma\"]\nmodel_bits = 1e6\n\
+         [bcd]\ncoupling = false\n[feel]\nenabled = false\n",
+    );
+    let (ok, err) = rsma(&[
+        "run",
+        "--config",
+        &converged,
+        "--out",
+        dir.join("converged").to_str().unwrap(),
+        "--strict",
+    ]);
+    assert!(ok, "every solve converges at the default cap: {err}");
+    let _ = std::fs::remove_dir_all(&dir);
+}

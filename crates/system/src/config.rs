@@ -149,6 +149,9 @@ pub struct DownlinkConfig {
     pub csit: CsitMode,
     pub csit_error: f64,
     pub model_bits: f64,
+    /// Iteration cap of every SCA solve of the downlink block (`SolverSettings::max_sca_iterations`);
+    /// a slot that reaches it is reported `iteration_limit`, never as converged.
+    pub max_sca_iterations: usize,
     pub v2v: V2vConfig,
 }
 
@@ -409,6 +412,12 @@ impl Config {
             d.unicast_min_bps,
             d.unicast_min_bps.is_finite() && d.unicast_min_bps >= 0.0,
             "finite and >= 0",
+        )?;
+        check(
+            "downlink.max_sca_iterations",
+            d.max_sca_iterations as f64,
+            (1..=100_000).contains(&d.max_sca_iterations),
+            "an integer in [1, 100000]",
         )?;
         check(
             "downlink.csit_error",

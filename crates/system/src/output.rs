@@ -56,13 +56,26 @@ pub fn summary(run: &CoupledRun, feel: Option<&FeelCurves>) -> Summary {
             let acc = feel.and_then(|f| f.final_test_acc());
             (
                 s.scheme.as_str().to_string(),
-                s.summary(run.model_bits, acc),
+                s.summary(&run.config, run.model_bits, acc),
             )
         })
         .collect();
+    let feel_summary = match feel {
+        Some(f) => crate::run::FeelSummary {
+            status: "finished",
+            rounds: f.rounds.len(),
+            final_test_acc: f.final_test_acc(),
+        },
+        None => crate::run::FeelSummary {
+            status: "disabled",
+            rounds: 0,
+            final_test_acc: None,
+        },
+    };
     Summary {
         schemes,
         config: run.config.clone(),
+        feel: feel_summary,
         provenance: None,
     }
 }
@@ -191,6 +204,40 @@ pub fn write_run_with(
     }
     files.push(write_file(&out.join("sum_rate.csv"), rate)?);
     files.push(write_file(&out.join("coupling.csv"), coupling)?);
+
+    // The link budget per follower and slot beside the paper's eq 13 (issue 12).
+    let opt = |x: Option<f64>| x.map_or(String::new(), |v| format!("{v}"));
+    let mut budget = String::from(
+        "scheme,slot,t,follower,distance_m,state,blockers,path_loss_db,blockage_db,shadowing_db,\
+         k_factor_db,gain_db,snr_db,paper_gain_db,paper_snr_db\n",
+    );
+    for s in &run.schemes {
+        for row in crate::run::link_budget(&run.config, &s.plan)
+            .iter()
+            .flatten()
+        {
+            let _ = writeln!(
+                budget,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                s.scheme,
+                row.slot,
+                row.slot as f64 * dt,
+                row.follower,
+                row.distance_m,
+                row.state,
+                row.blockers.map_or(String::new(), |b| b.to_string()),
+                row.path_loss_db,
+                row.blockage_db,
+                opt(row.shadowing_db),
+                opt(row.k_factor_db),
+                row.gain_db,
+                row.snr_db,
+                row.paper_gain_db,
+                row.paper_snr_db
+            );
+        }
+    }
+    files.push(write_file(&out.join("link_budget.csv"), budget)?);
 
     // SCA convergence of the first slot (Fig 10) and NMPC convergence of the first step (Fig 11).
     let mut sca = String::from("scheme,iteration,phase,value_bps_per_hz\n");
@@ -508,6 +555,38 @@ pub fn report_md(run: &CoupledRun, feel: Option<&FeelCurves>, files: &[PathBuf])
                 "\nRounds before the last were evaluated on the first {} test images (a cheap \
                  estimate); the final accuracy is on the whole test set.",
                 c.feel.eval_images
+            );
+        }
+    }
+
+    let _ = writeln!(r, "\n## Link budget\n");
+    let _ = writeln!(
+        r,
+        "Per-antenna SNR at full power over every follower and slot (link_budget.csv has every \
+         row), beside the paper's eq 13 (amplitude d^-{} per antenna, noise N_0 B) on the same \
+         distances.\n",
+        c.downlink.path_loss_exponent
+    );
+    let _ = writeln!(
+        r,
+        "| scheme | channel | SNR min / mean / max | mean loss | eq 13 mean SNR | link states (follower-slots) |"
+    );
+    let _ = writeln!(r, "|---|---|---|---|---|---|");
+    for s in &run.schemes {
+        let rows = crate::run::link_budget(c, &s.plan);
+        if let Some(b) = crate::run::LinkBudgetSummary::of(c.downlink.channel_str(), &rows) {
+            let states: Vec<String> = b.states.iter().map(|(k, n)| format!("{k} {n}")).collect();
+            let _ = writeln!(
+                r,
+                "| {} | `{}` | {:.1} / {:.1} / {:.1} dB | {:.1} dB | {:.1} dB | {} |",
+                s.scheme.label(),
+                b.channel,
+                b.snr_db_min,
+                b.snr_db_mean,
+                b.snr_db_max,
+                b.loss_db_mean,
+                b.paper_snr_db_mean,
+                states.join(", ")
             );
         }
     }

@@ -55,11 +55,24 @@ pub struct SchemeDigest {
     pub mpc_log: Vec<f64>,
     pub nmpc_solve_ms_median: f64,
     pub nmpc_solve_ms_max: f64,
+    /// Every non-converged solve of the run (`SchemeResult::nonconverged`: BCD, NMPC steps,
+    /// downlink slot statuses, (19b) post-delivery violations).
+    #[serde(default)]
+    pub nonconverged_solves: Vec<String>,
+    /// (19b) post-delivery violations (slots after delivery whose unicast demands are not met).
+    #[serde(default)]
+    pub post_delivery_violations: usize,
+    /// SNR and link states over followers and slots (issue 12).
+    #[serde(default)]
+    pub link_budget: Option<run::LinkBudgetSummary>,
 }
 
 impl SchemeDigest {
     /// The non-converged solves this scheme's result depends on (empty: all converged).
     pub fn nonconverged(&self) -> Vec<String> {
+        if !self.nonconverged_solves.is_empty() {
+            return self.nonconverged_solves.clone();
+        }
         let mut n = Vec::new();
         if !self.bcd_status.is_converged() {
             n.push(format!(
@@ -85,6 +98,7 @@ fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
 }
 
 pub fn digest(name: &str, title: &str, run: &CoupledRun) -> CaseDigest {
+    let config = &run.config;
     let schemes = run
         .schemes
         .iter()
@@ -131,6 +145,12 @@ pub fn digest(name: &str, title: &str, run: &CoupledRun) -> CaseDigest {
                     .map_or(vec![], |st| st.objective_per_iteration.clone()),
                 nmpc_solve_ms_median: s.platoon.evaluation.solve_ms.median,
                 nmpc_solve_ms_max: s.platoon.evaluation.solve_ms.max,
+                nonconverged_solves: s.nonconverged(),
+                post_delivery_violations: s.plan.latency.post_delivery_violations,
+                link_budget: run::LinkBudgetSummary::of(
+                    config.downlink.channel_str(),
+                    &run::link_budget(config, &s.plan),
+                ),
             };
             (s.scheme, d)
         })
@@ -185,6 +205,9 @@ pub struct Plan {
     pub sizes: Vec<usize>,
     pub powers_dbm: Vec<f64>,
     pub bcd_iterations: usize,
+    /// The section beyond the paper (issue 12): Fig 6 and the S1 coupled case again under the
+    /// 3GPP TR 37.885 highway channel with perfect, aged and fixed-eps CSIT.
+    pub v2v_highway: bool,
     /// The default configuration with `bcd.max_iterations = bcd_iterations` and FEEL off (the
     /// FEEL unit turns it on).
     pub base: Config,
@@ -203,7 +226,7 @@ impl Plan {
                 5,
             )
         };
-        Plan::with_base(
+        let mut plan = Plan::with_base(
             quick,
             Config::default(),
             feel_rounds,
@@ -211,10 +234,12 @@ impl Plan {
             sizes,
             powers_dbm,
             bcd_iterations,
-        )
+        );
+        plan.v2v_highway = true;
+        plan
     }
 
-    /// A plan on another base configuration (tests use a tiny one).
+    /// A plan on another base configuration (tests use a tiny one); without the 3GPP section.
     pub fn with_base(
         quick: bool,
         mut base: Config,
@@ -233,6 +258,7 @@ impl Plan {
             sizes,
             powers_dbm,
             bcd_iterations,
+            v2v_highway: false,
             base,
         }
     }
@@ -332,29 +358,50 @@ pub fn reproduce_with(
         ),
     ];
     let mut digests = BTreeMap::new();
-    for (name, title, scenario, weather) in cases {
-        let mut c = base.clone();
-        c.scenario.name = scenario;
-        c.scenario.weather = weather;
+    let case = |name: &str, title: &str, c: &Config, dir: &Path| {
         let inputs = Inputs::new()
-            .with("config", &c)
+            .with("config", c)
             .with("plan", plan)
             .with("model_bits", &model_bits);
         if let Some(d) = store.resume::<CaseDigest>(name, &inputs, options.stale, note)? {
             progress.message(&format!(
                 "{name}: done earlier with the same inputs, skipped"
             ));
-            digests.insert(name.to_string(), d);
-            continue;
+            return Ok::<_, ReproduceError>(d);
         }
         progress.message(&format!("{name}: coupled run ({title})"));
         // schemes one after another, so that Fig 5 compares their times on a whole machine
-        let r = run::run_coupled_with(&c, model_bits, progress, false)
+        let r = run::run_coupled_with(c, model_bits, progress, false)
             .map_err(|e| unit_err(name)(e.to_string()))?;
-        output::write_run(&r, None, &out.join(name))?;
+        output::write_run(&r, None, dir)?;
         let d = digest(name, title, &r);
         store.put_unit(name, &inputs, &d)?;
+        Ok(d)
+    };
+    for (name, title, scenario, weather) in cases {
+        let mut c = base.clone();
+        c.scenario.name = scenario;
+        c.scenario.weather = weather;
+        let d = case(name, title, &c, &out.join(name))?;
         digests.insert(name.to_string(), d);
+    }
+    // Beyond the paper (issue 12): the S1 case again under the 3GPP TR 37.885 highway channel.
+    let mut v2v_digests = BTreeMap::new();
+    if plan.v2v_highway {
+        for (csit, mode, eps) in V2V_CSIT_MODES {
+            let mut c = v2v_base(&base);
+            c.downlink.csit = mode;
+            c.downlink.csit_error = eps;
+            let name = format!("v2v_s1_{csit}");
+            let title = format!("S1, 3GPP highway channel, {csit} CSIT");
+            let d = case(
+                &name,
+                &title,
+                &c,
+                &out.join(V2V_DIR).join(format!("s1_{csit}")),
+            )?;
+            v2v_digests.insert(csit.to_string(), d);
+        }
     }
 
     // Fig 4: FEEL accuracy and loss against time, on the S1 latencies.
@@ -421,16 +468,45 @@ pub fn reproduce_with(
     };
 
     // Fig 6: latency against platoon size and transmit power, perfect and imperfect CSIT.
+    let paper_fig6 = Fig6Variant {
+        key: "fig6",
+        dir: "fig6_latency",
+        label: "",
+        base: base.clone(),
+        modes: &CSIT_MODES,
+    };
     let points = latency_sweep(
         plan,
-        &base,
+        &paper_fig6,
         model_bits,
         &store,
         options.stale,
         &note,
         progress,
     )?;
-    write_fig6(&points, plan, out)?;
+    write_fig6(&points, plan, &paper_fig6, out)?;
+    let v2v_fig6 = Fig6Variant {
+        key: "v2v-fig6",
+        dir: "v2v_highway/fig6",
+        label: "3GPP highway, ",
+        base: v2v_base(&base),
+        modes: &V2V_CSIT_MODES,
+    };
+    let v2v_points = if plan.v2v_highway {
+        let p = latency_sweep(
+            plan,
+            &v2v_fig6,
+            model_bits,
+            &store,
+            options.stale,
+            &note,
+            progress,
+        )?;
+        write_fig6(&p, plan, &v2v_fig6, out)?;
+        p
+    } else {
+        Vec::new()
+    };
     write_fig5(&digests, out)?;
     // Fig 11 when the closed loops' backend records no per-iteration objective: one NMPC step
     // of the stand-alone S1 platoon solved by IPOPT, plotted as one curve labelled as such.
@@ -467,8 +543,13 @@ pub fn reproduce_with(
     if let Some(s1) = digests.get("fig3_s1") {
         write_convergence(s1, mpc_fallback.as_deref(), out)?;
     }
-    let nonconverged = nonconverged_notes(&digests, &points);
-    let report = report(
+    let mut nonconverged = nonconverged_notes(&digests, &points);
+    nonconverged.extend(
+        nonconverged_notes(&v2v_digests, &v2v_points)
+            .into_iter()
+            .map(|n| format!("3GPP highway: {n}")),
+    );
+    let mut report = report(
         plan,
         &digests,
         feel_curves.as_ref(),
@@ -477,6 +558,15 @@ pub fn reproduce_with(
         mpc_fallback.as_deref(),
         &nonconverged,
     );
+    if plan.v2v_highway {
+        report.push_str(&v2v_report(
+            plan,
+            &digests,
+            &v2v_digests,
+            &points,
+            &v2v_points,
+        ));
+    }
     let report = write_file(&out.join("report.md"), report)?;
     let recomputed = recomputed.into_inner().unwrap_or_default();
     Ok(ReproduceOutcome {
@@ -524,15 +614,42 @@ const CSIT_MODES: [(&str, CsitMode, f64); 3] = [
     ("fixed-0.05", CsitMode::Fixed, 0.05),
 ];
 
+/// CSIT of the 3GPP section: perfect, aged by the feedback delay (Jakes), fixed eps = 0.05.
+const V2V_CSIT_MODES: [(&str, CsitMode, f64); 3] = [
+    ("perfect", CsitMode::Perfect, 0.0),
+    ("aged", CsitMode::Aged, 0.0),
+    ("fixed-0.05", CsitMode::Fixed, 0.05),
+];
+
+/// Where the 3GPP section's outputs go.
+const V2V_DIR: &str = "v2v_highway";
+
+/// The base configuration on the TR 37.885 highway channel (everything else as the paper's).
+fn v2v_base(base: &Config) -> Config {
+    let mut c = base.clone();
+    c.downlink.channel = crate::config::ChannelName::Tr37885Highway;
+    c
+}
+
+/// One Fig 6 grid: its store keys, output folder, title label, base and CSIT modes.
+struct Fig6Variant<'a> {
+    key: &'a str,
+    dir: &'a str,
+    label: &'a str,
+    base: Config,
+    modes: &'a [(&'a str, CsitMode, f64)],
+}
+
 fn latency_sweep(
     plan: &Plan,
-    base: &Config,
+    variant: &Fig6Variant,
     model_bits: f64,
     store: &Store,
     stale: StalePolicy,
     note: &dyn Fn(&str),
     progress: &dyn RunProgress,
 ) -> Result<Vec<LatencyPoint>, ReproduceError> {
+    let base = &variant.base;
     // Grid: (vehicles, power) pairs of the two one-dimensional sweeps, each for every CSIT
     // mode and scheme; the stand-alone trajectory of each platoon size is simulated once.
     let mut pairs: Vec<(usize, f64)> = plan
@@ -550,12 +667,13 @@ fn latency_sweep(
     sizes.dedup();
     let mut out = Vec::new();
     for k in sizes {
-        let key = |p: f64, csit: &str, s: SchemeName| format!("fig6-k{k}-p{p}-{csit}-{s}");
+        let key =
+            |p: f64, csit: &str, s: SchemeName| format!("{}-k{k}-p{p}-{csit}-{s}", variant.key);
         let todo: Vec<(f64, &str, CsitMode, f64, SchemeName)> = pairs
             .iter()
             .filter(|pr| pr.0 == k)
             .flat_map(|&(_, p)| {
-                CSIT_MODES.iter().flat_map(move |&(name, mode, eps)| {
+                variant.modes.iter().flat_map(move |&(name, mode, eps)| {
                     SchemeName::ALL
                         .into_iter()
                         .map(move |s| (p, name, mode, eps, s))
@@ -632,8 +750,13 @@ fn latency_sweep(
     Ok(out)
 }
 
-fn write_fig6(points: &[LatencyPoint], plan: &Plan, out: &Path) -> Result<(), ReproduceError> {
-    let dir = out.join("fig6_latency");
+fn write_fig6(
+    points: &[LatencyPoint],
+    plan: &Plan,
+    variant: &Fig6Variant,
+    out: &Path,
+) -> Result<(), ReproduceError> {
+    let dir = out.join(variant.dir);
     let mut csv =
         String::from("vehicles,followers,power_dbm,csit,scheme,latency_s,infeasible_slots\n");
     let mut sorted = points.to_vec();
@@ -656,15 +779,16 @@ fn write_fig6(points: &[LatencyPoint], plan: &Plan, out: &Path) -> Result<(), Re
         );
     }
     write_file(&dir.join("fig6.csv"), csv)?;
-    let base = &plan.base;
-    for (csit, _, _) in CSIT_MODES {
+    let base = &variant.base;
+    let label = variant.label;
+    for &(csit, _, _) in variant.modes {
         let mut by_k = LineChart::new(
-            format!("FEEL downlink latency vs platoon size ({csit} CSIT)"),
+            format!("FEEL downlink latency vs platoon size ({label}{csit} CSIT)"),
             "followers K",
             "latency [s]",
         );
         let mut by_p = LineChart::new(
-            format!("FEEL downlink latency vs transmit power ({csit} CSIT)"),
+            format!("FEEL downlink latency vs transmit power ({label}{csit} CSIT)"),
             "P [dBm]",
             "latency [s]",
         );
@@ -984,6 +1108,267 @@ fn ranking(values: &[(SchemeName, Option<f64>)], lower: bool, digits: usize) -> 
 
 /// The markdown report: each result in the paper's order, next to what the paper claims.
 /// Every number and every verdict is computed from the data of this run.
+/// Pairwise outcomes over a set of points (strict where the paper is strict; ties and
+/// "never" counted separately).
+#[derive(Default, Debug, Clone)]
+struct Tally {
+    better: usize,
+    tie: usize,
+    worse: usize,
+    never_both: usize,
+    only_first: usize,
+    only_second: usize,
+}
+
+impl Tally {
+    fn add(&mut self, o: Order) {
+        match o {
+            Order::Better => self.better += 1,
+            Order::Tie => self.tie += 1,
+            Order::Worse => self.worse += 1,
+            Order::BothMissing => self.never_both += 1,
+            Order::OnlyFirst => self.only_first += 1,
+            Order::OnlySecond => self.only_second += 1,
+        }
+    }
+    fn text(&self, a: &str, b: &str) -> String {
+        format!(
+            "{a} lower at {} points, tie at {}, {a} higher at {}; only {a} delivers at {}, only {b} at {}, \
+             neither (never vs never) at {}",
+            self.better, self.tie, self.worse, self.only_first, self.only_second, self.never_both
+        )
+    }
+}
+
+/// The Fig 6 table (one row per CSIT mode and grid point) and the RSMA-vs-MU-LP and
+/// MU-LP-vs-NOMA tallies over its rows.
+fn fig6_table(
+    r: &mut String,
+    points: &[LatencyPoint],
+    plan: &Plan,
+    c: &Config,
+    modes: &[(&str, CsitMode, f64)],
+) -> (usize, Tally, Tally) {
+    let lat = |k: usize, p: f64, csit: &str, s: SchemeName| {
+        points
+            .iter()
+            .find(|x| x.vehicles == k && x.power_dbm == p && x.csit == csit && x.scheme == s)
+            .and_then(|x| x.latency_s)
+    };
+    let _ = writeln!(r, "| CSIT | followers | P [dBm] | RSMA [s] | MU-LP [s] | NOMA [s] |\n|---|---|---|---|---|---|");
+    let mut rows: Vec<(&str, usize, f64)> = Vec::new();
+    for &(csit, _, _) in modes {
+        for &k in &plan.sizes {
+            rows.push((csit, k, c.downlink.power_dbm));
+        }
+        for &p in &plan.powers_dbm {
+            if p != c.downlink.power_dbm {
+                rows.push((csit, c.scenario.vehicles, p));
+            }
+        }
+    }
+    let (mut rs_mu, mut mu_no, mut n) = (Tally::default(), Tally::default(), 0);
+    for (csit, k, p) in rows {
+        let (a, b, d) = (
+            lat(k, p, csit, SchemeName::Rsma),
+            lat(k, p, csit, SchemeName::Mulp),
+            lat(k, p, csit, SchemeName::Noma),
+        );
+        let never = |x: Option<f64>| x.map_or("never".to_string(), |v| format!("{v:.2}"));
+        let _ = writeln!(
+            r,
+            "| {csit} | {} | {p} | {} | {} | {} |",
+            k - 1,
+            never(a),
+            never(b),
+            never(d)
+        );
+        n += 1;
+        rs_mu.add(compare(a, b, true));
+        mu_no.add(compare(b, d, true));
+    }
+    (n, rs_mu, mu_no)
+}
+
+/// The report section beyond the paper (issue 12): the S1 coupled case and Fig 6 under the
+/// 3GPP TR 37.885 highway channel. Every number and verdict is computed from the digests and
+/// points; nothing is fixed prose about who wins.
+fn v2v_report(
+    plan: &Plan,
+    paper: &BTreeMap<String, CaseDigest>,
+    v2v: &BTreeMap<String, CaseDigest>,
+    paper_points: &[LatencyPoint],
+    points: &[LatencyPoint],
+) -> String {
+    let mut r = String::new();
+    let c = v2v_base(&plan.base);
+    let v = &c.downlink.v2v;
+    let _ = writeln!(
+        r,
+        "\n## Beyond the paper: the 3GPP TR 37.885 highway channel\n\n\
+         The S1 case and Fig 6 again with `channel = \"3gpp-highway\"` (docs/model/downlink.md, 3GPP section): \
+         carrier {} GHz, noise figure {} dB, antenna height {} m, link state from the geometry every slot \
+         (NLOSv when a vehicle's footprint cuts the LV-FV segment), spatially correlated shadowing, Rician K of \
+         Table 6.2.3-1/2 with Jakes fading across slots. CSIT: `perfect`; `aged` (the design sees the channel of {} \
+         slot(s) earlier, eps from J0(2 pi f_D tau) of the scattered part); `fixed-0.05`. Everything else as the \
+         paper's setup above. Data: `{V2V_DIR}/`.\n",
+        v.carrier_ghz,
+        v.noise_figure_db,
+        v.antenna_height_m,
+        v.feedback_delay_slots
+    );
+    // Link budget beside eq 13.
+    let _ = writeln!(r, "### Link budget\n");
+    let _ = writeln!(
+        r,
+        "Per-antenna SNR at full power over every follower and slot of the run (each run's `link_budget.csv`), \
+         beside the paper's eq 13 on the same distances.\n"
+    );
+    let _ = writeln!(
+        r,
+        "| case | scheme | channel | SNR min / mean / max [dB] | mean loss [dB] | eq 13 mean SNR [dB] | link states (follower-slots) |\n|---|---|---|---|---|---|---|"
+    );
+    let mut gaps = Vec::new();
+    for d in paper.get("fig3_s1").into_iter().chain(v2v.values()) {
+        for (s, x) in &d.schemes {
+            if let Some(b) = &x.link_budget {
+                let states: Vec<String> =
+                    b.states.iter().map(|(k, n)| format!("{k} {n}")).collect();
+                let _ = writeln!(
+                    r,
+                    "| {} | {} | `{}` | {:.1} / {:.1} / {:.1} | {:.1} | {:.1} | {} |",
+                    d.title,
+                    s.label(),
+                    b.channel,
+                    b.snr_db_min,
+                    b.snr_db_mean,
+                    b.snr_db_max,
+                    b.loss_db_mean,
+                    b.paper_snr_db_mean,
+                    states.join(", ")
+                );
+                if b.channel != "paper" {
+                    gaps.push(b.snr_db_mean - b.paper_snr_db_mean);
+                }
+            }
+        }
+    }
+    if let (Some(lo), Some(hi)) = (
+        gaps.iter().copied().reduce(f64::min),
+        gaps.iter().copied().reduce(f64::max),
+    ) {
+        let _ = writeln!(
+            r,
+            "\nOn the same trajectories the 3GPP highway mean SNR is {lo:+.1} to {hi:+.1} dB from eq 13's \
+             (positive: the 3GPP link is stronger).\n"
+        );
+    }
+
+    // The coupled S1 case per CSIT mode.
+    let _ = writeln!(r, "### S1 coupled case\n");
+    let _ = writeln!(
+        r,
+        "| CSIT | scheme | FEEL latency | objective (19a) | infeasible slots | post-delivery (19b) violations | BCD |\n|---|---|---|---|---|---|---|"
+    );
+    let mut verdicts = Vec::new();
+    for (csit, _, _) in V2V_CSIT_MODES {
+        let Some(d) = v2v.get(csit) else { continue };
+        for (s, x) in &d.schemes {
+            let _ = writeln!(
+                r,
+                "| {csit} | {} | {} | {} | {} | {} | {} |",
+                s.label(),
+                x.latency_s
+                    .map_or("never".to_string(), |l| format!("{l:.2} s")),
+                f(x.objective, 3),
+                x.infeasible_slots,
+                x.post_delivery_violations,
+                x.bcd_status.as_str().replace('_', " ")
+            );
+        }
+        let lat = |s: SchemeName| d.schemes.get(&s).and_then(|x| x.latency_s);
+        let word = |o: Order, other: &str| match o {
+            Order::Better => format!("faster than {other}"),
+            Order::Tie => format!("ties {other}"),
+            Order::Worse => format!("slower than {other}"),
+            Order::OnlyFirst => format!("delivers where {other} never does"),
+            Order::OnlySecond => format!("never delivers while {other} does"),
+            Order::BothMissing => format!("never delivers, nor does {other}"),
+        };
+        if d.schemes.contains_key(&SchemeName::Rsma) {
+            verdicts.push(format!(
+                "{csit} CSIT: RSMA {}, and {}",
+                word(
+                    compare(lat(SchemeName::Rsma), lat(SchemeName::Mulp), true),
+                    "MU-LP"
+                ),
+                word(
+                    compare(lat(SchemeName::Rsma), lat(SchemeName::Noma), true),
+                    "NOMA"
+                )
+            ));
+        }
+    }
+    if !verdicts.is_empty() {
+        let _ = writeln!(r, "\n{}.\n", verdicts.join("; "));
+    }
+
+    // Fig 6 under the 3GPP channel, with the paper-channel tallies beside it.
+    let _ = writeln!(r, "### Fig 6 under the 3GPP highway channel\n");
+    for (csit, _, _) in V2V_CSIT_MODES {
+        let _ = writeln!(
+            r,
+            "![size {csit}]({V2V_DIR}/fig6/latency_vs_size_{csit}.png) ![power {csit}]({V2V_DIR}/fig6/latency_vs_power_{csit}.png)\n"
+        );
+    }
+    let (n, rs_mu, mu_no) = fig6_table(&mut r, points, plan, &c, &V2V_CSIT_MODES);
+    let _ = writeln!(
+        r,
+        "\nOver {n} points (data `{V2V_DIR}/fig6/fig6.csv`): RSMA vs MU-LP: {}. MU-LP vs NOMA: {}.\n",
+        rs_mu.text("RSMA", "MU-LP"),
+        mu_no.text("MU-LP", "NOMA")
+    );
+    // Where RSMA's advantage appears, vanishes or reverses: the CSIT modes both grids share.
+    let mut lines = Vec::new();
+    for (csit, _, _) in V2V_CSIT_MODES {
+        if !CSIT_MODES.iter().any(|m| m.0 == csit) {
+            continue;
+        }
+        let one = |pts: &[LatencyPoint]| {
+            let mut scratch = String::new();
+            let (n, t, _) = fig6_table(
+                &mut scratch,
+                pts,
+                plan,
+                &plan.base,
+                &[(csit, CsitMode::Perfect, 0.0)],
+            );
+            (n, t)
+        };
+        let (n0, t0) = one(paper_points);
+        let (n1, t1) = one(points);
+        lines.push(format!(
+            "{csit} CSIT: RSMA strictly faster than MU-LP or the only one to deliver at {} of {n0} points under eq 13 \
+             and {} of {n1} under the 3GPP highway channel (ties {} and {}; RSMA slower or alone in not delivering \
+             at {} and {})",
+            t0.better + t0.only_first,
+            t1.better + t1.only_first,
+            t0.tie,
+            t1.tie,
+            t0.worse + t0.only_second,
+            t1.worse + t1.only_second
+        ));
+    }
+    if !lines.is_empty() {
+        let _ = writeln!(
+            r,
+            "Side by side with the paper's channel: {}.\n",
+            lines.join("; ")
+        );
+    }
+    r
+}
+
 fn report(
     plan: &Plan,
     digests: &BTreeMap<String, CaseDigest>,
@@ -1001,7 +1386,7 @@ fn report(
         r,
         "Generated by `rsma-iov reproduce{}`. Every number and verdict below is computed from this run's data; \
          where it disagrees with the paper the report says so. Setup: 1 LV + {} FVs, M = {}, P = {} dBm, B = {} MHz, \
-         N0 = {} dBm/Hz, channel model `{:?}`, unicast demand {} Mbit/s per follower, B0 = {:.2} Mbit, \
+         N0 = {} dBm/Hz, channel model `{}`, unicast demand {} Mbit/s per follower, B0 = {:.2} Mbit, \
          T = {} slots of {} ms, BCD N_c = {}, acceptance margin {} (relative), P-step with the CSIT penalty of (20a): {}. \
          Modelling choices: docs/MODEL.md.\n",
         if plan.quick { " --quick" } else { "" },
@@ -1010,7 +1395,7 @@ fn report(
         c.downlink.power_dbm,
         c.downlink.bandwidth_hz / 1e6,
         c.downlink.noise_psd_dbm_hz,
-        c.downlink.channel,
+        c.downlink.channel_str(),
         c.downlink.unicast_min_bps / 1e6,
         model_bits / 1e6,
         c.scenario.steps,
@@ -1054,12 +1439,12 @@ fn report(
              sum rate: `{name}/sum_rate.png` (data: `{name}/sum_rate.csv`, trajectories `{name}/trajectory_*.csv`).\n"
         );
         let _ = writeln!(r, "![sum rate]({name}/sum_rate.png)\n");
-        let _ = writeln!(r, "| scheme | FEEL latency [s] | mean C0 before delivery [Mbit/s] | mean sum rate before / after [Mbit/s] | min vehicle distance [m] | task completed | failed NMPC steps | infeasible slots | BCD status |");
-        let _ = writeln!(r, "|---|---|---|---|---|---|---|---|---|");
+        let _ = writeln!(r, "| scheme | FEEL latency [s] | mean C0 before delivery [Mbit/s] | mean sum rate before / after [Mbit/s] | min vehicle distance [m] | task completed | failed NMPC steps | infeasible slots | post-delivery (19b) violations | BCD status |");
+        let _ = writeln!(r, "|---|---|---|---|---|---|---|---|---|---|");
         for (s, x) in &d.schemes {
             let _ = writeln!(
                 r,
-                "| {} | {} | {} | {} / {} | {:.2} | {} | {} | {} | {} |",
+                "| {} | {} | {} | {} / {} | {:.2} | {} | {} | {} | {} | {} |",
                 s.label(),
                 f(x.latency_s, 2),
                 f(x.mean_multicast_bps.map(|v| v / 1e6), 2),
@@ -1069,6 +1454,7 @@ fn report(
                 x.task_completed,
                 x.failed_nmpc_steps,
                 x.infeasible_slots,
+                x.post_delivery_violations,
                 x.bcd_status
             );
         }
@@ -1301,72 +1687,7 @@ fn report(
     for (csit, _, _) in CSIT_MODES {
         let _ = writeln!(r, "![size {csit}](fig6_latency/latency_vs_size_{csit}.png) ![power {csit}](fig6_latency/latency_vs_power_{csit}.png)\n");
     }
-    let lat = |k: usize, p: f64, csit: &str, s: SchemeName| {
-        points
-            .iter()
-            .find(|x| x.vehicles == k && x.power_dbm == p && x.csit == csit && x.scheme == s)
-            .and_then(|x| x.latency_s)
-    };
-    let _ = writeln!(r, "| CSIT | followers | P [dBm] | RSMA [s] | MU-LP [s] | NOMA [s] |\n|---|---|---|---|---|---|");
-    let mut rows: Vec<(&str, usize, f64)> = Vec::new();
-    for (csit, _, _) in CSIT_MODES {
-        for &k in &plan.sizes {
-            rows.push((csit, k, c.downlink.power_dbm));
-        }
-        for &p in &plan.powers_dbm {
-            if p != c.downlink.power_dbm {
-                rows.push((csit, c.scenario.vehicles, p));
-            }
-        }
-    }
-    #[derive(Default)]
-    struct Tally {
-        better: usize,
-        tie: usize,
-        worse: usize,
-        never_both: usize,
-        only_first: usize,
-        only_second: usize,
-    }
-    impl Tally {
-        fn add(&mut self, o: Order) {
-            match o {
-                Order::Better => self.better += 1,
-                Order::Tie => self.tie += 1,
-                Order::Worse => self.worse += 1,
-                Order::BothMissing => self.never_both += 1,
-                Order::OnlyFirst => self.only_first += 1,
-                Order::OnlySecond => self.only_second += 1,
-            }
-        }
-        fn text(&self, a: &str, b: &str) -> String {
-            format!(
-                "{a} lower at {} points, tie at {}, {a} higher at {}; only {a} delivers at {}, only {b} at {}, \
-                 neither (never vs never) at {}",
-                self.better, self.tie, self.worse, self.only_first, self.only_second, self.never_both
-            )
-        }
-    }
-    let (mut rs_mu, mut mu_no, mut n) = (Tally::default(), Tally::default(), 0);
-    for (csit, k, p) in rows {
-        let (a, b, d) = (
-            lat(k, p, csit, SchemeName::Rsma),
-            lat(k, p, csit, SchemeName::Mulp),
-            lat(k, p, csit, SchemeName::Noma),
-        );
-        let never = |x: Option<f64>| x.map_or("never".to_string(), |v| format!("{v:.2}"));
-        let _ = writeln!(
-            r,
-            "| {csit} | {} | {p} | {} | {} | {} |",
-            k - 1,
-            never(a),
-            never(b),
-            never(d)
-        );
-        n += 1;
-        rs_mu.add(compare(a, b, true));
-        mu_no.add(compare(b, d, true));
-    }
+    let (n, rs_mu, mu_no) = fig6_table(&mut r, points, plan, c, &CSIT_MODES);
     let slot = dt.map_or("one slot".to_string(), |d| {
         format!("one slot ({} ms)", d * 1e3)
     });

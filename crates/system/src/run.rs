@@ -158,7 +158,10 @@ impl DownlinkStage {
         } else {
             0.0
         };
-        let settings = dl::SolverSettings::builder().q_h(q_h).build();
+        let settings = dl::SolverSettings::builder()
+            .q_h(q_h)
+            .max_sca_iterations(config.downlink.max_sca_iterations)
+            .build();
         let slots = config.scenario.steps;
         let z_max = coupling::state_bound(
             scenario.bounds.velocity[1],
@@ -363,7 +366,9 @@ fn slot_sum_rate(o: &dl::latency::SlotOutcome) -> f64 {
         return f64::NAN;
     }
     if let Some(m) = &o.min_power {
-        return m.private_bps.iter().sum();
+        // RS may carry unicast in its common stream after delivery: count what each follower
+        // receives (R^p_k + C_k), not only the private streams.
+        return m.unicast_bps.iter().sum();
     }
     match &o.solution {
         Some(s) => match s.common_split_bps.as_ref() {
@@ -606,9 +611,157 @@ pub fn run_coupled_with(
 pub struct Summary {
     pub schemes: std::collections::BTreeMap<String, SchemeSummary>,
     pub config: Config,
+    /// How federated learning ended (issue 14's FEEL status).
+    pub feel: FeelSummary,
     /// Who wrote the file, from what, when (absent in sweep points).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub provenance: Option<crate::output::Provenance>,
+}
+
+/// One follower's link budget in one slot (`link_budget.csv`, issue 12): the channel model's
+/// numbers beside the paper's eq 13 on the same distance, so the difference is visible.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LinkBudgetRow {
+    pub slot: usize,
+    /// 1-based follower index.
+    pub follower: usize,
+    pub distance_m: f64,
+    /// "los" / "nlosv" / "nlos" (TR 37.885), or the eq-13 family's model name.
+    pub state: &'static str,
+    /// Vehicles cutting the LV-FV segment (TR 37.885 only).
+    pub blockers: Option<usize>,
+    /// Path loss without blockage and shadowing (dB): Table 6.2.1-1, or 20 mu log10 d of eq 13.
+    pub path_loss_db: f64,
+    /// NLOSv vehicle-blockage loss (dB).
+    pub blockage_db: f64,
+    /// Shadow fading (dB, positive = extra loss); TR 37.885 only.
+    pub shadowing_db: Option<f64>,
+    /// Rician K-factor (dB); None for a pure LOS model (paper, ula-los), -inf for Rayleigh.
+    pub k_factor_db: Option<f64>,
+    /// Large-scale power gain per antenna (dB).
+    pub gain_db: f64,
+    /// Average per-antenna SNR at full power, P_t + gain - noise (dB); the TR 37.885 noise
+    /// includes the receiver noise figure.
+    pub snr_db: f64,
+    /// eq 13 on the same distance: gain -20 mu log10 d (dB; amplitude d^-mu per antenna) ...
+    pub paper_gain_db: f64,
+    /// ... and SNR P_t + gain - N_0 B (dB, no noise figure: the paper's noise).
+    pub paper_snr_db: f64,
+}
+
+/// The link budget of a plan `[slot][follower]`: from the TR 37.885 budget for the 3GPP
+/// channels, from eq 13's path loss otherwise (pure function of the plan and the config).
+pub fn link_budget(config: &Config, plan: &DownlinkPlan) -> Vec<Vec<LinkBudgetRow>> {
+    let d = &config.downlink;
+    let mu = d.path_loss_exponent;
+    let paper_noise_dbm = d.noise_psd_dbm_hz + 10.0 * d.bandwidth_hz.log10();
+    let paper_gain = |dist: f64| -20.0 * mu * dist.max(1e-9).log10();
+    let slots = plan.distances.first().map_or(0, |f| f.len());
+    (0..slots)
+        .map(|j| {
+            (0..plan.distances.len())
+                .map(|k| {
+                    let dist = plan.distances[k][j];
+                    let pg = paper_gain(dist);
+                    let paper = (pg, d.power_dbm + pg - paper_noise_dbm);
+                    match plan.v2v.as_ref().and_then(|v| v.budget.get(j)?.get(k)) {
+                        Some(b) => LinkBudgetRow {
+                            slot: j,
+                            follower: k + 1,
+                            distance_m: b.distance_m,
+                            state: b.state.name(),
+                            blockers: Some(b.blockers),
+                            path_loss_db: b.path_loss_db,
+                            blockage_db: b.blockage_db,
+                            shadowing_db: Some(b.shadowing_db),
+                            k_factor_db: Some(b.k_factor_db),
+                            gain_db: b.gain_db,
+                            snr_db: b.snr_db,
+                            paper_gain_db: paper.0,
+                            paper_snr_db: paper.1,
+                        },
+                        None => LinkBudgetRow {
+                            slot: j,
+                            follower: k + 1,
+                            distance_m: dist,
+                            state: d.channel_str(),
+                            blockers: None,
+                            path_loss_db: -pg,
+                            blockage_db: 0.0,
+                            shadowing_db: None,
+                            k_factor_db: match d.channel {
+                                ChannelName::Rician => Some(d.rician_k_db),
+                                ChannelName::Rayleigh => Some(f64::NEG_INFINITY),
+                                _ => None,
+                            },
+                            gain_db: pg,
+                            snr_db: paper.1,
+                            paper_gain_db: paper.0,
+                            paper_snr_db: paper.1,
+                        },
+                    }
+                })
+                .collect()
+        })
+        .collect()
+}
+
+/// The link budget of a scheme's run in `summary.json` (and so in sweep.csv columns).
+#[derive(Debug, Clone, PartialEq, Serialize, serde::Deserialize)]
+pub struct LinkBudgetSummary {
+    /// The channel model ("paper", "3gpp-highway", ...).
+    pub channel: String,
+    /// Per-antenna SNR over followers and slots (dB).
+    pub snr_db_min: f64,
+    pub snr_db_mean: f64,
+    pub snr_db_max: f64,
+    /// Mean path loss + blockage + shadowing (dB).
+    pub loss_db_mean: f64,
+    /// The paper's eq-13 SNR on the same distances (dB).
+    pub paper_snr_db_mean: f64,
+    /// Follower-slots per link state.
+    pub states: std::collections::BTreeMap<String, usize>,
+}
+
+impl LinkBudgetSummary {
+    /// `None` for an empty plan.
+    pub fn of(channel: &'static str, rows: &[Vec<LinkBudgetRow>]) -> Option<Self> {
+        let all: Vec<&LinkBudgetRow> = rows.iter().flatten().collect();
+        if all.is_empty() {
+            return None;
+        }
+        let n = all.len() as f64;
+        let mut states = std::collections::BTreeMap::new();
+        for r in &all {
+            *states.entry(r.state.to_string()).or_insert(0) += 1;
+        }
+        Some(LinkBudgetSummary {
+            channel: channel.to_string(),
+            snr_db_min: all.iter().map(|r| r.snr_db).fold(f64::INFINITY, f64::min),
+            snr_db_mean: all.iter().map(|r| r.snr_db).sum::<f64>() / n,
+            snr_db_max: all
+                .iter()
+                .map(|r| r.snr_db)
+                .fold(f64::NEG_INFINITY, f64::max),
+            loss_db_mean: all.iter().map(|r| -r.gain_db).sum::<f64>() / n,
+            paper_snr_db_mean: all.iter().map(|r| r.paper_snr_db).sum::<f64>() / n,
+            states,
+        })
+    }
+}
+
+/// The FEEL part of `summary.json`: its termination status and what it reached. A diverged
+/// run (non-finite loss) is an error of `run` (crate::feel), so a written summary holds
+/// `finished` or `disabled`.
+#[derive(Debug, Clone, Serialize)]
+pub struct FeelSummary {
+    /// "finished" (every configured round trained, losses finite) or "disabled"
+    /// (`feel.enabled = false`).
+    pub status: &'static str,
+    /// Rounds trained (0 when disabled).
+    pub rounds: usize,
+    /// Test accuracy of the last evaluated round (the whole test set after the last round).
+    pub final_test_acc: Option<f64>,
 }
 
 #[derive(Debug, Clone, Serialize)]
@@ -639,6 +792,9 @@ pub struct SchemeSummary {
     /// The non-converged solves this scheme's numbers depend on (empty: all converged).
     pub nonconverged: Vec<String>,
     pub model_bits: f64,
+    /// Per-antenna SNR and link states over followers and slots (issue 12; `link_budget.csv`
+    /// holds every row).
+    pub link_budget: Option<LinkBudgetSummary>,
 }
 
 impl SchemeResult {
@@ -686,7 +842,12 @@ fn finite(x: f64) -> Option<f64> {
 }
 
 impl SchemeResult {
-    pub fn summary(&self, model_bits: f64, feel_final_test_acc: Option<f64>) -> SchemeSummary {
+    pub fn summary(
+        &self,
+        config: &Config,
+        model_bits: f64,
+        feel_final_test_acc: Option<f64>,
+    ) -> SchemeSummary {
         let m = &self.platoon.evaluation.motion;
         let mv = |x: &pl::stats::MeanVar| MeanVarJson {
             mean: x.mean,
@@ -716,6 +877,10 @@ impl SchemeResult {
             bcd_status: self.bcd_status,
             nonconverged: self.nonconverged(),
             model_bits,
+            link_budget: LinkBudgetSummary::of(
+                config.downlink.channel_str(),
+                &link_budget(config, &self.plan),
+            ),
         }
     }
 }

@@ -79,3 +79,92 @@ fn coupling_acts_and_the_bcd_objective_never_increases() {
             <= lat(&coupled, SchemeName::Noma).unwrap_or(usize::MAX)
     );
 }
+
+fn delivered_early(schemes: &str, extra: &str) -> Config {
+    Config::from_toml_str(&format!(
+        "[scenario]\nvehicles = 4\nsteps = 12\n[downlink]\nschemes = {schemes}\nmodel_bits = 2e6\n{extra}\n\
+         [bcd]\ncoupling = false\n[feel]\nenabled = false\n"
+    ))
+    .expect("valid config")
+}
+
+/// After delivery every follower still gets its unicast demand (19b): the reported sum rate
+/// of a feasible post-delivery slot counts every unicast stream (RS's common part included),
+/// so it is at least K R^th. The demand, 4 Mbit/s = 0.8 bit/s/Hz, is beyond what linear
+/// precoding can serve on the paper's parallel channels (K = 3 fully interfering users need
+/// gamma < 1/(K-1), here gamma = 2^0.8 - 1 = 0.74), so RS must carry unicast in its common
+/// stream: summing only the private streams undercounts exactly these slots.
+#[test]
+fn post_delivery_sum_rate_carries_every_unicast_demand() {
+    let config = delivered_early(r#"["rsma", "mulp", "noma"]"#, "unicast_min_bps = 4e6");
+    let bits = rsma_system::model_bits(&config);
+    let run = run_coupled(&config, bits, &Quiet).expect("coupled run");
+    let k = (config.scenario.vehicles - 1) as f64;
+    let floor = k * config.downlink.unicast_min_bps;
+    let mut rs_checked = 0;
+    for s in &run.schemes {
+        let summary = s.summary(&config, bits, None);
+        for o in s.plan.latency.slots.iter().filter(|o| o.post_delivery) {
+            if !o.feasible {
+                continue;
+            }
+            let rate = summary.sum_rate_bps[o.index].expect("a feasible slot has a sum rate");
+            assert!(
+                rate >= floor * (1.0 - 1e-6),
+                "{:?} slot {}: sum rate {rate} below K R^th = {floor}",
+                s.scheme,
+                o.index
+            );
+            if s.scheme == SchemeName::Rsma {
+                rs_checked += 1;
+            }
+        }
+    }
+    assert!(
+        rs_checked >= 3,
+        "the case must have feasible RS post-delivery slots (checked {rs_checked})"
+    );
+}
+
+/// The non-converged list counts exactly the slot solves whose status is not converged:
+/// counted from the statuses here, from the plan's list there.
+#[test]
+fn an_sca_iteration_cap_is_listed_with_its_slot_count() {
+    let capped = delivered_early(r#"["rsma"]"#, "max_sca_iterations = 1");
+    let bits = rsma_system::model_bits(&capped);
+    let run = run_coupled(&capped, bits, &Quiet).expect("coupled run");
+    let s = &run.schemes[0];
+    let at_cap = s
+        .plan
+        .latency
+        .slots
+        .iter()
+        .filter(|o| matches!(o.status, rsma_downlink::ScaStatus::IterationLimit))
+        .count();
+    assert!(at_cap > 0, "an iteration cap of 1 stops some slot early");
+    let listed = s.nonconverged();
+    assert!(
+        listed
+            .iter()
+            .any(|l| l == &format!("{at_cap} downlink slot solves ended iteration_limit")),
+        "{listed:?} (expected {at_cap} capped slots)"
+    );
+    assert_eq!(run.nonconverged().len(), listed.len());
+
+    let free = delivered_early(r#"["rsma"]"#, "");
+    let run = run_coupled(&free, bits, &Quiet).expect("coupled run");
+    let s = &run.schemes[0];
+    assert!(
+        s.plan.latency.all_converged(),
+        "{:?}",
+        s.plan.latency.status_counts()
+    );
+    assert!(
+        s.plan
+            .nonconverged()
+            .iter()
+            .all(|l| !l.contains("slot solves ended")),
+        "{:?}",
+        s.plan.nonconverged()
+    );
+}

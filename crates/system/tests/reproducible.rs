@@ -217,3 +217,54 @@ fn a_full_reproduction_after_a_quick_one_recomputes_every_unit() {
     assert_eq!(std::fs::read_to_string(&again.report).unwrap(), text);
     let _ = std::fs::remove_dir_all(out);
 }
+
+/// Issue 12: the reproduction's 3GPP highway section reruns the S1 case and Fig 6 under the
+/// TR 37.885 channel with perfect, aged and fixed-eps CSIT, and its report computes the
+/// verdicts and the link budget beside eq 13 from the stored results.
+#[test]
+fn the_3gpp_highway_section_is_reproduced_with_its_link_budget() {
+    let out = tmp("v2v");
+    let mut plan = tiny(true, 1);
+    plan.v2v_highway = true;
+    let outcome =
+        reproduce::reproduce_with(&out, &plan, None, ReproduceOptions::default(), &Quiet).unwrap();
+    let text = std::fs::read_to_string(&outcome.report).unwrap();
+    assert!(
+        text.contains("## Beyond the paper: the 3GPP TR 37.885 highway channel"),
+        "{text}"
+    );
+    for csit in ["perfect", "aged", "fixed-0.05"] {
+        let dir = out.join("v2v_highway").join(format!("s1_{csit}"));
+        let budget = std::fs::read_to_string(dir.join("link_budget.csv")).unwrap();
+        let mut lines = budget.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let state = header.iter().position(|h| *h == "state").unwrap();
+        let snr = header.iter().position(|h| *h == "snr_db").unwrap();
+        let paper = header.iter().position(|h| *h == "paper_snr_db").unwrap();
+        let mut n = 0;
+        for l in lines {
+            let f: Vec<&str> = l.split(',').collect();
+            assert!(["los", "nlosv", "nlos"].contains(&f[state]), "{l}");
+            let (a, b): (f64, f64) = (f[snr].parse().unwrap(), f[paper].parse().unwrap());
+            assert!(a.is_finite() && b.is_finite(), "{l}");
+            // the two models differ (3GPP path loss at 5.9 GHz is not eq 13's d^-2mu)
+            assert!((a - b).abs() > 0.1, "{l}");
+            n += 1;
+        }
+        assert!(n > 0, "{csit}: empty link budget");
+        assert!(
+            text.contains(&format!("{csit} CSIT: RSMA ")),
+            "{csit} verdict missing: {text}"
+        );
+        let fig6 = out.join("v2v_highway").join("fig6").join("fig6.csv");
+        let csv = std::fs::read_to_string(&fig6).unwrap();
+        assert!(
+            csv.lines().any(|l| l.contains(&format!(",{csit},"))),
+            "{csv}"
+        );
+    }
+    // the paper-channel S1 case states its eq-13 link budget too (state = the model name)
+    let paper = std::fs::read_to_string(out.join("fig3_s1").join("link_budget.csv")).unwrap();
+    assert!(paper.lines().nth(1).unwrap().contains(",paper,"), "{paper}");
+    let _ = std::fs::remove_dir_all(out);
+}
