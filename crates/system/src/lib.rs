@@ -8,6 +8,7 @@ pub mod config;
 pub mod coupling;
 pub mod feel;
 pub mod output;
+pub mod progress;
 pub mod reproduce;
 pub mod run;
 pub mod store;

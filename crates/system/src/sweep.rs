@@ -37,6 +37,8 @@ pub enum SweepError {
     Store(#[from] StoreError),
     #[error("--shard must be i/n with 0 <= i < n (e.g. 0/4), got {0:?}")]
     Shard(String),
+    #[error("sweep merge: {0}")]
+    Merge(String),
 }
 
 /// One slice of the grid: the points whose index modulo `count` is `index`.
@@ -48,6 +50,12 @@ pub struct Shard {
 
 impl Shard {
     pub const ALL: Shard = Shard { index: 0, count: 1 };
+}
+
+impl std::fmt::Display for Shard {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}/{}", self.index, self.count)
+    }
 }
 
 impl FromStr for Shard {
@@ -204,6 +212,43 @@ fn to_json(v: &toml::Value) -> serde_json::Value {
     serde_json::to_value(v).unwrap_or(serde_json::Value::Null)
 }
 
+/// The file in a sweep's output folder that records which shard of which grid the folder
+/// holds, so that `sweep merge` can tell expected from found points per shard.
+pub const MANIFEST_FILE: &str = "sweep-shard.json";
+
+/// The content of [`MANIFEST_FILE`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ShardManifest {
+    /// `i/n`.
+    pub shard: String,
+    /// Number of points of the whole grid (all shards).
+    pub grid_points: usize,
+    /// FNV-1a 64 of the grid (keys and values); shards of one sweep share it.
+    pub grid_digest: String,
+    /// The ids of this shard's points, in grid order.
+    pub points: Vec<String>,
+}
+
+impl SweepSpec {
+    /// FNV-1a 64 of the canonical grid (sorted keys, values in file order).
+    pub fn grid_digest(&self) -> String {
+        let mut canon = String::new();
+        for (k, values) in &self.grid {
+            let _ = write!(canon, "{k}=[");
+            for v in values {
+                let _ = write!(canon, "{v},");
+            }
+            canon.push_str("];");
+        }
+        crate::store::fnv1a_hex(canon.as_bytes())
+    }
+
+    /// Number of grid points (the product of the value counts).
+    pub fn grid_points(&self) -> usize {
+        self.grid.values().map(Vec::len).product()
+    }
+}
+
 /// What a stored point was produced by: its resolved configuration (after `[base]` and the
 /// grid values), the crate version and the store format.
 pub fn point_inputs(point: &Point) -> Inputs {
@@ -265,6 +310,15 @@ pub fn run_sweep_with(
         .into_iter()
         .filter(|p| p.index % shard.count == shard.index)
         .collect();
+    Store::open(out)?.put(
+        MANIFEST_FILE.trim_end_matches(".json"),
+        &ShardManifest {
+            shard: shard.to_string(),
+            grid_points: spec.grid_points(),
+            grid_digest: spec.grid_digest(),
+            points: points.iter().map(|p| p.id.clone()).collect(),
+        },
+    )?;
     let mut todo = Vec::new();
     let mut skipped = 0;
     let mut stale = 0;
@@ -357,15 +411,218 @@ pub fn shard_nonconverged(
     Ok(notes)
 }
 
+/// What one input folder of a merge holds.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ShardReport {
+    pub dir: PathBuf,
+    /// `i/n` from the folder's [`MANIFEST_FILE`]; `None` for a folder written without one.
+    pub shard: Option<String>,
+    /// Points the shard should hold (`None` without a manifest).
+    pub expected: Option<usize>,
+    /// Expected points stored with a result.
+    pub found: usize,
+    /// Expected points stored with an error.
+    pub failed: usize,
+    /// Point files of another grid or shard left in the folder by an earlier sweep (not merged).
+    pub foreign: usize,
+}
+
+impl std::fmt::Display for ShardReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match (&self.shard, self.expected) {
+            (Some(shard), Some(expected)) => write!(
+                f,
+                "{}: shard {shard}, {} of {expected} points found",
+                self.dir.display(),
+                self.found
+            )?,
+            _ => write!(
+                f,
+                "{}: {} points found, expected unknown (no {MANIFEST_FILE}: written by an older \
+                 rsma-iov; rerun its `rsma-iov sweep` command, which skips finished points, to \
+                 record it)",
+                self.dir.display(),
+                self.found
+            )?,
+        }
+        if self.failed > 0 {
+            write!(f, ", {} failed", self.failed)?;
+        }
+        if self.foreign > 0 {
+            write!(
+                f,
+                ", {} files of another grid or shard ignored",
+                self.foreign
+            )?;
+        }
+        Ok(())
+    }
+}
+
+/// The outcome of [`merge`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct MergeReport {
+    pub shards: Vec<ShardReport>,
+    /// Points of the whole grid (`None` when no input has a manifest).
+    pub grid_points: Option<usize>,
+    /// Shards of the grid no input holds (`i/n`).
+    pub missing_shards: Vec<String>,
+    /// Records merged (successful and failed points).
+    pub merged: usize,
+    /// Of `merged`: points with a result (the rows of sweep.csv).
+    pub succeeded: usize,
+}
+
+impl MergeReport {
+    /// Every point of the grid is merged with a result.
+    pub fn complete(&self) -> bool {
+        self.grid_points == Some(self.succeeded) && self.shards.iter().all(|s| s.expected.is_some())
+    }
+
+    /// "5 of 8 grid points have a result (shard 3/4 not among the inputs; ...)" and the like.
+    pub fn describe(&self) -> String {
+        let mut text = match self.grid_points {
+            Some(n) => format!("{} of {n} grid points have a result", self.succeeded),
+            None => format!("{} points have a result, grid size unknown", self.succeeded),
+        };
+        let mut why = Vec::new();
+        if !self.missing_shards.is_empty() {
+            why.push(format!(
+                "shard {} not among the inputs",
+                self.missing_shards.join(", ")
+            ));
+        }
+        let failed: usize = self.shards.iter().map(|s| s.failed).sum();
+        if failed > 0 {
+            why.push(format!("{failed} failed (rerun their shard to retry them)"));
+        }
+        let short: usize = self
+            .shards
+            .iter()
+            .filter_map(|s| s.expected.map(|e| e.saturating_sub(s.found + s.failed)))
+            .sum();
+        if short > 0 {
+            why.push(format!(
+                "{short} not computed yet in their shard folders (rerun their shard)"
+            ));
+        }
+        if self.shards.iter().any(|s| s.expected.is_none()) {
+            why.push(format!("an input has no {MANIFEST_FILE}"));
+        }
+        if !why.is_empty() {
+            text.push_str(&format!(" ({})", why.join("; ")));
+        }
+        text
+    }
+}
+
 /// Combines the point files of several sweep output directories (shards) into
-/// `out/sweep.json` (all records) and `out/sweep.csv` (one row per successful point, the grid
-/// keys then the result's scalar fields flattened with dots). Returns the number of records.
-pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<usize, SweepError> {
+/// `out/sweep.json` (all records) and `out/sweep.csv` (one row per successful point: `point_id`,
+/// the swept keys in grid order, then the result's scalar fields flattened with dots, sorted).
+///
+/// Every input must be a sweep output folder. Each folder's [`MANIFEST_FILE`] says which
+/// points it should hold; a merge that would not hold a result for every point of the grid
+/// (a shard missing among the inputs, a shard not finished, failed points, a folder without a
+/// manifest) is an error naming the counts, unless `allow_partial`; then it is written and the
+/// report says what is missing. Nothing is written when the merge fails.
+pub fn merge_checked(
+    inputs: &[PathBuf],
+    out: &Path,
+    allow_partial: bool,
+) -> Result<MergeReport, SweepError> {
+    if inputs.is_empty() {
+        return Err(SweepError::Merge(
+            "no input folders; pass the --out folders of `rsma-iov sweep` runs".into(),
+        ));
+    }
     let mut records: BTreeMap<String, PointRecord> = BTreeMap::new();
     let mut fingerprints: BTreeMap<String, (String, PathBuf)> = BTreeMap::new();
+    let mut shards = Vec::new();
+    // (grid digest, grid points, shard count, first folder) of the first manifest
+    let mut grid: Option<(String, usize, usize, PathBuf)> = None;
+    let mut present_shards = std::collections::BTreeSet::new();
     for dir in inputs {
-        let store = Store::open(dir.join("points"))?;
+        if !dir.is_dir() {
+            return Err(SweepError::Merge(format!(
+                "{} does not exist or is not a folder; pass the --out folders of `rsma-iov sweep` runs",
+                dir.display()
+            )));
+        }
+        let points_dir = dir.join("points");
+        let manifest_path = dir.join(MANIFEST_FILE);
+        if !points_dir.is_dir() && !manifest_path.is_file() {
+            return Err(SweepError::Merge(format!(
+                "{} is not a sweep output folder (neither {} nor {MANIFEST_FILE}); pass the --out folders of `rsma-iov sweep` runs",
+                dir.display(),
+                points_dir.display()
+            )));
+        }
+        let manifest: Option<ShardManifest> = match std::fs::read(&manifest_path) {
+            Ok(bytes) => Some(
+                serde_json::from_slice(&bytes).map_err(|e| StoreError::Corrupt {
+                    path: manifest_path.clone(),
+                    reason: e.to_string(),
+                })?,
+            ),
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => None,
+            Err(source) => {
+                return Err(StoreError::Io {
+                    path: manifest_path,
+                    source,
+                }
+                .into())
+            }
+        };
+        if let Some(m) = &manifest {
+            let shard: Shard = m.shard.parse()?;
+            if grid.is_none() {
+                grid = Some((
+                    m.grid_digest.clone(),
+                    m.grid_points,
+                    shard.count,
+                    dir.clone(),
+                ));
+            }
+            match &grid {
+                None => {}
+                Some((digest, _, count, first)) => {
+                    if *digest != m.grid_digest {
+                        return Err(SweepError::Merge(format!(
+                            "{} and {} hold different grids; merge the shards of one sweep file",
+                            first.display(),
+                            dir.display()
+                        )));
+                    }
+                    if *count != shard.count {
+                        return Err(SweepError::Merge(format!(
+                            "{} is a shard of {} and {} a shard of {}; run every shard with the same --shard i/n count",
+                            first.display(),
+                            count,
+                            dir.display(),
+                            shard.count
+                        )));
+                    }
+                }
+            }
+            present_shards.insert(shard.index);
+        }
+        let store = Store::open(&points_dir)?;
+        let expected: Option<std::collections::BTreeSet<&str>> = manifest
+            .as_ref()
+            .map(|m| m.points.iter().map(String::as_str).collect());
+        let mut report = ShardReport {
+            dir: dir.clone(),
+            shard: manifest.as_ref().map(|m| m.shard.clone()),
+            expected: manifest.as_ref().map(|m| m.points.len()),
+            found: 0,
+            failed: 0,
+            foreign: 0,
+        };
         for key in store.keys()? {
+            if expected.as_ref().is_some_and(|e| !e.contains(key.as_str())) {
+                report.foreign += 1;
+                continue;
+            }
             let Some(unit) = store.get_stored::<PointRecord>(&key)? else {
                 continue;
             };
@@ -382,13 +639,80 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<usize, SweepError> {
             }
             fingerprints.insert(key.clone(), (unit.fingerprint.clone(), dir.clone()));
             let rec = unit.value;
+            if rec.result.is_some() {
+                report.found += 1;
+            } else {
+                report.failed += 1;
+            }
             // A success anywhere wins over a failure elsewhere.
             let keep_old = records.get(&key).is_some_and(|old| old.result.is_some());
             if !keep_old {
                 records.insert(key, rec);
             }
         }
+        shards.push(report);
     }
+    let missing_shards = match &grid {
+        Some((_, _, count, _)) => (0..*count)
+            .filter(|i| !present_shards.contains(i))
+            .map(|i| format!("{i}/{count}"))
+            .collect(),
+        None => Vec::new(),
+    };
+    let report = MergeReport {
+        shards,
+        grid_points: grid.as_ref().map(|g| g.1),
+        missing_shards,
+        merged: records.len(),
+        succeeded: records.values().filter(|r| r.result.is_some()).count(),
+    };
+    if !report.complete() && !allow_partial {
+        let per_shard: Vec<String> = report.shards.iter().map(|s| format!("  {s}")).collect();
+        return Err(SweepError::Merge(format!(
+            "incomplete: {}; nothing written. Per input:\n{}\nMerge all shards once they are \
+             done, or pass --allow-partial to write what there is",
+            report.describe(),
+            per_shard.join("\n")
+        )));
+    }
+    write_merged(&records, out)?;
+    Ok(report)
+}
+
+/// [`merge_checked`] allowing a partial merge; returns the number of records merged.
+pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<usize, SweepError> {
+    merge_checked(inputs, out, true).map(|r| r.merged)
+}
+
+/// The columns of sweep.csv: `point_id`, the swept keys (`point.<key>`, grid order = sorted),
+/// then every other column sorted, whatever order the rows were produced in.
+pub fn csv_columns(rows: &[BTreeMap<String, String>]) -> Vec<String> {
+    let mut swept: Vec<String> = Vec::new();
+    let mut rest: Vec<String> = Vec::new();
+    for row in rows {
+        for k in row.keys() {
+            if k == "point_id" {
+                continue;
+            }
+            let list = if k.starts_with("point.") {
+                &mut swept
+            } else {
+                &mut rest
+            };
+            if !list.contains(k) {
+                list.push(k.clone());
+            }
+        }
+    }
+    swept.sort();
+    rest.sort();
+    std::iter::once("point_id".to_string())
+        .chain(swept)
+        .chain(rest)
+        .collect()
+}
+
+fn write_merged(records: &BTreeMap<String, PointRecord>, out: &Path) -> Result<(), SweepError> {
     std::fs::create_dir_all(out).map_err(|source| StoreError::Io {
         path: out.to_path_buf(),
         source,
@@ -405,6 +729,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<usize, SweepError> {
         .iter()
         .filter_map(|r| {
             let mut row = BTreeMap::new();
+            row.insert("point_id".to_string(), r.id.clone());
             for (k, v) in &r.point {
                 row.insert(format!("point.{k}"), scalar(v));
             }
@@ -412,9 +737,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<usize, SweepError> {
             Some(row)
         })
         .collect();
-    let mut columns: Vec<String> = rows.iter().flat_map(|r| r.keys().cloned()).collect();
-    columns.sort();
-    columns.dedup();
+    let columns = csv_columns(&rows);
     let mut csv = columns.join(",");
     csv.push('\n');
     for row in &rows {
@@ -430,7 +753,7 @@ pub fn merge(inputs: &[PathBuf], out: &Path) -> Result<usize, SweepError> {
         path: csv_path,
         source,
     })?;
-    Ok(records.len())
+    Ok(())
 }
 
 fn scalar(v: &serde_json::Value) -> String {
@@ -617,6 +940,148 @@ feel = { enabled = false }
         let err = merge(&[out.clone(), old.clone()], &tmp("base-edit-m2")).unwrap_err();
         assert!(err.to_string().contains("different inputs"), "{err}");
         for d in [out, merged, old, tmp("base-edit-m2")] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
+
+    fn ok_eval(p: &Point) -> Result<serde_json::Value, String> {
+        // Keys deliberately out of alphabetical order, one nested.
+        Ok(serde_json::json!({ "z_last": p.index, "a": { "b": p.config.seed } }))
+    }
+
+    #[test]
+    fn merge_reports_expected_and_found_per_shard_and_refuses_a_partial_merge() {
+        let spec = SweepSpec::from_toml_str(SPEC).unwrap();
+        let (a, b, c) = (tmp("pm-a"), tmp("pm-b"), tmp("pm-c"));
+        run_sweep(&spec, &a, "0/3".parse().unwrap(), ok_eval, &Silent).unwrap();
+        run_sweep(&spec, &b, "1/3".parse().unwrap(), ok_eval, &Silent).unwrap();
+        let merged = tmp("pm-m");
+        // Shard 2/3 forgotten: an error with the counts, nothing written.
+        let err = merge_checked(&[a.clone(), b.clone()], &merged, false)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("4 of 6 grid points"), "{err}");
+        assert!(err.contains("shard 2/3 not among the inputs"), "{err}");
+        assert!(err.contains("shard 0/3, 2 of 2 points found"), "{err}");
+        assert!(!merged.exists(), "an incomplete merge wrote {merged:?}");
+        // --allow-partial writes it and says what is missing.
+        let r = merge_checked(&[a.clone(), b.clone()], &merged, true).unwrap();
+        assert!(!r.complete());
+        assert_eq!((r.grid_points, r.succeeded), (Some(6), 4));
+        assert_eq!(r.missing_shards, vec!["2/3".to_string()]);
+        let csv = std::fs::read_to_string(merged.join("sweep.csv")).unwrap();
+        assert_eq!(csv.lines().count(), 1 + 4);
+        // A shard with a failed point is incomplete too.
+        run_sweep(
+            &spec,
+            &c,
+            "2/3".parse().unwrap(),
+            |p: &Point| {
+                if p.index == 5 {
+                    Err("solver failed".into())
+                } else {
+                    ok_eval(p)
+                }
+            },
+            &Silent,
+        )
+        .unwrap();
+        let err = merge_checked(&[a.clone(), b.clone(), c.clone()], &merged, false)
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("5 of 6") && err.contains("1 failed"), "{err}");
+        run_sweep(&spec, &c, "2/3".parse().unwrap(), ok_eval, &Silent).unwrap();
+        let r = merge_checked(&[a.clone(), b.clone(), c.clone()], &merged, false).unwrap();
+        assert!(r.complete(), "{}", r.describe());
+        assert_eq!(
+            r.shards
+                .iter()
+                .map(|s| (s.expected, s.found))
+                .collect::<Vec<_>>(),
+            vec![(Some(2), 2); 3]
+        );
+        for d in [a, b, c, merged] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
+
+    #[test]
+    fn merge_fails_on_missing_foreign_and_mismatched_inputs() {
+        let spec = SweepSpec::from_toml_str(SPEC).unwrap();
+        let out = tmp("mf-out");
+        let missing = tmp("mf-missing");
+        let err = merge_checked(&[missing.clone()], &out, true).unwrap_err();
+        assert!(err.to_string().contains("does not exist"), "{err}");
+        assert!(!missing.exists(), "the missing input was created");
+        let empty = tmp("mf-empty");
+        std::fs::create_dir_all(&empty).unwrap();
+        let err = merge_checked(&[empty.clone()], &out, true).unwrap_err();
+        assert!(
+            err.to_string().contains("not a sweep output folder"),
+            "{err}"
+        );
+        // Shards of different counts (a mistyped --shard) and of different grids.
+        let (s0, s1) = (tmp("mf-s0"), tmp("mf-s1"));
+        run_sweep(&spec, &s0, "0/2".parse().unwrap(), ok_eval, &Silent).unwrap();
+        run_sweep(&spec, &s1, "1/3".parse().unwrap(), ok_eval, &Silent).unwrap();
+        let err = merge_checked(&[s0.clone(), s1.clone()], &out, true).unwrap_err();
+        assert!(err.to_string().contains("same --shard i/n count"), "{err}");
+        let other = SweepSpec::from_toml_str(&SPEC.replace("[10, 20]", "[10, 30]")).unwrap();
+        let o1 = tmp("mf-o1");
+        run_sweep(&other, &o1, "1/2".parse().unwrap(), ok_eval, &Silent).unwrap();
+        let err = merge_checked(&[s0.clone(), o1.clone()], &out, true).unwrap_err();
+        assert!(err.to_string().contains("different grids"), "{err}");
+        assert!(!out.exists());
+        for d in [empty, s0, s1, o1] {
+            let _ = std::fs::remove_dir_all(d);
+        }
+    }
+
+    #[test]
+    fn sweep_csv_starts_with_the_point_id_and_the_swept_keys_in_every_merge() {
+        let spec = SweepSpec::from_toml_str(SPEC).unwrap();
+        let (local, s0, s1) = (tmp("co-local"), tmp("co-s0"), tmp("co-s1"));
+        run_sweep(&spec, &local, Shard::ALL, ok_eval, &Silent).unwrap();
+        run_sweep(&spec, &s0, "0/2".parse().unwrap(), ok_eval, &Silent).unwrap();
+        run_sweep(&spec, &s1, "1/2".parse().unwrap(), ok_eval, &Silent).unwrap();
+        let (ml, ms) = (tmp("co-ml"), tmp("co-ms"));
+        assert!(merge_checked(&[local.clone()], &ml, false)
+            .unwrap()
+            .complete());
+        // Shards given in reverse order: same columns.
+        assert!(merge_checked(&[s1.clone(), s0.clone()], &ms, false)
+            .unwrap()
+            .complete());
+        let header = |d: &Path| {
+            std::fs::read_to_string(d.join("sweep.csv"))
+                .unwrap()
+                .lines()
+                .next()
+                .unwrap()
+                .to_string()
+        };
+        assert_eq!(
+            header(&ml),
+            "point_id,point.downlink.power_dbm,point.scenario.vehicles,a.b,z_last"
+        );
+        assert_eq!(header(&ml), header(&ms));
+        let csv = std::fs::read_to_string(ml.join("sweep.csv")).unwrap();
+        let points = spec.points().unwrap();
+        for line in csv.lines().skip(1) {
+            let id = line.split(',').next().unwrap();
+            let p = points
+                .iter()
+                .find(|p| p.id == id)
+                .expect("a row per point id");
+            assert!(
+                line.starts_with(&format!(
+                    "{id},{},{}",
+                    p.config.downlink.power_dbm, p.config.scenario.vehicles
+                )),
+                "{line}"
+            );
+        }
+        for d in [local, s0, s1, ml, ms] {
             let _ = std::fs::remove_dir_all(d);
         }
     }
