@@ -100,12 +100,12 @@ fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
     }
     let settings = b.build()?;
     eprintln!(
-        "platoon: {} with {} vehicles, {:?} road, {} steps, {:?} backend, horizon {}",
+        "platoon: {} with {} vehicles, {}, {} steps, {} backend, horizon {}",
         scenario.name,
         scenario.num_vehicles(),
-        scenario.weather,
+        scenario.weather.label(),
         scenario.steps,
-        settings.backend,
+        settings.backend.label(),
         settings.horizon
     );
     let result = simulate(&scenario, &settings, None)?;

@@ -74,6 +74,10 @@ pub enum SweepCommand {
         /// Sweep output directories (shards) to combine.
         #[arg(required = true)]
         inputs: Vec<PathBuf>,
+        /// Write the merge even when some grid points have no result (a shard missing or not
+        /// finished, failed points); without it an incomplete merge is an error.
+        #[arg(long)]
+        allow_partial: bool,
     },
 }
 
@@ -127,6 +131,29 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     rsma_system::output::prepare_out_dir(&args.out)?;
     if config.feel.enabled {
         rsma_system::feel::check_data(&config).map_err(anyhow::Error::msg)?;
+        // A checkpoint the FEEL stage could not resume is dealt with now, not after the BCD.
+        let training = args.out.join("feel_training");
+        match rsma_system::feel::check_checkpoint(&config, &training).map_err(anyhow::Error::msg)? {
+            rsma_system::feel::CheckpointState::Stale(why) => {
+                for f in ["checkpoint.bin", "metrics.csv"] {
+                    let p = training.join(f);
+                    if p.exists() {
+                        std::fs::remove_file(&p)
+                            .with_context(|| format!("cannot remove {}", p.display()))?;
+                    }
+                }
+                eprintln!("note: {why}; removed it, FEEL training starts afresh");
+            }
+            rsma_system::feel::CheckpointState::Resumable { round } => {
+                if !crate::verbosity::quiet() {
+                    eprintln!(
+                        "FEEL training resumes after round {round} from {}",
+                        training.display()
+                    );
+                }
+            }
+            rsma_system::feel::CheckpointState::Absent => {}
+        }
     }
     let progress = spinner();
     let model_bits = rsma_system::model_bits(&config);
@@ -347,37 +374,32 @@ fn bar() -> ProgressBar {
 }
 
 pub fn sweep(args: SweepArgs) -> anyhow::Result<()> {
-    if let Some(SweepCommand::Merge { out, inputs }) = args.command {
-        // Every input must be a sweep output folder holding points: a mistyped or missing
-        // shard is an error, not a silently partial merge.
-        for dir in &inputs {
-            let points = dir.join("points");
-            let found = std::fs::read_dir(&points)
-                .map(|e| {
-                    e.filter_map(Result::ok)
-                        .filter(|e| e.path().extension().is_some_and(|x| x == "json"))
-                        .count()
-                })
-                .unwrap_or(0);
-            if !dir.is_dir() {
-                anyhow::bail!(
-                    "sweep merge: {} does not exist; pass the --out folders of `rsma-iov sweep` runs",
-                    dir.display()
-                );
-            }
-            if found == 0 {
-                anyhow::bail!(
-                    "sweep merge: {} is not a sweep output folder (no point files in {}); pass the --out folders of `rsma-iov sweep` runs",
-                    dir.display(),
-                    points.display()
-                );
-            }
-            if !crate::verbosity::quiet() {
-                eprintln!("sweep merge: {} holds {found} points", dir.display());
+    if let Some(SweepCommand::Merge {
+        out,
+        inputs,
+        allow_partial,
+    }) = args.command
+    {
+        // Every input must be a sweep output folder; expected vs found points per shard, and
+        // an incomplete merge is an error unless --allow-partial (sweep::merge_checked).
+        let report = sweep::merge_checked(&inputs, &out, allow_partial)?;
+        if !crate::verbosity::quiet() {
+            for shard in &report.shards {
+                eprintln!("sweep merge: {shard}");
             }
         }
-        let n = sweep::merge(&inputs, &out)?;
-        println!("merged {n} points into {}", out.join("sweep.csv").display());
+        if !report.complete() {
+            eprintln!(
+                "warning: partial merge (--allow-partial): {}",
+                report.describe()
+            );
+        }
+        println!(
+            "merged {} points ({}) into {}",
+            report.merged,
+            report.describe(),
+            out.join("sweep.csv").display()
+        );
         return Ok(());
     }
     let path = args

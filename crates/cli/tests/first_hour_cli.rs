@@ -8,6 +8,8 @@ use std::process::{Command, Stdio};
 
 use rsma_learning::idx::{write_images, write_labels, IdxImages};
 
+mod common;
+
 fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_rsma-iov"))
 }
@@ -231,6 +233,20 @@ fn a_small_run_writes_a_report_provenance_and_removes_stale_files() {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "{err}");
+    // Objectives as plain decimals (not `2.097967e1`).
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let objectives: Vec<&str> = stdout
+        .split("objective ")
+        .skip(1)
+        .map(|rest| rest.split(',').next().unwrap_or(""))
+        .collect();
+    assert_eq!(objectives.len(), 2, "{stdout}");
+    for x in objectives {
+        assert!(
+            x.parse::<f64>().is_ok() && !x.contains('e') || x.starts_with("inf"),
+            "objective printed as {x:?}: {stdout}"
+        );
+    }
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     for needle in [
         "## What was run",
@@ -250,6 +266,13 @@ fn a_small_run_writes_a_report_provenance_and_removes_stale_files() {
     }
     let summary: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).unwrap()).unwrap();
+    common::assert_valid("run-summary", &summary, "run's summary.json");
+    let mut extra = summary.clone();
+    extra["schemes"]["rsma"]["unlisted_field"] = serde_json::json!(1);
+    assert!(
+        !common::violations("run-summary", &extra).is_empty(),
+        "docs/schemas/run-summary.schema.json accepts an unknown scheme field"
+    );
     let p = &summary["provenance"];
     assert_eq!(p["version"], env!("CARGO_PKG_VERSION"));
     assert!(
@@ -301,4 +324,155 @@ fn sweep_merge_fails_on_a_missing_or_non_sweep_input() {
     ]);
     assert_eq!(code, Some(1), "{err}");
     assert!(err.contains("not a sweep output folder"), "{err}");
+}
+
+#[test]
+fn a_stale_feel_checkpoint_is_reported_before_the_bcd_and_the_run_starts_afresh() {
+    let dir = tmpdir("stale-ckpt");
+    write_data(&dir.join("data"), 40);
+    let out = dir.join("out");
+    // A checkpoint of other settings (step size 0.3) where `run` keeps its FEEL training.
+    let o = bin()
+        .args([
+            "feel",
+            "train",
+            "--data",
+            dir.join("data").to_str().unwrap(),
+            "--vehicles",
+            "2",
+            "--rounds",
+            "1",
+            "--batch",
+            "4",
+            "--lr",
+            "0.3",
+            "--out",
+            out.join("feel_training").to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let cfg = dir.join("small.toml");
+    std::fs::write(
+        &cfg,
+        "[scenario]\nvehicles = 3\nsteps = 10\n[downlink]\nschemes = [\"rsma\"]\n\
+         [bcd]\nmax_iterations = 1\n[feel]\ndata = \"data\"\nrounds = 2\nbatch_size = 4\n\
+         eval_every = 2\nlr = 0.1\n[platoon]\nhorizon = 10\n",
+    )
+    .unwrap();
+    let o = bin()
+        .args([
+            "run",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    let lines: Vec<&str> = err.lines().collect();
+    let note = lines
+        .iter()
+        .position(|l| l.contains("other FEEL settings") && l.contains("starts afresh"))
+        .unwrap_or_else(|| panic!("the stale checkpoint is not reported: {err}"));
+    let first_work = lines
+        .iter()
+        .position(|l| l.contains("platoon:") || l.contains("BCD iteration"))
+        .unwrap_or_else(|| panic!("no progress lines: {err}"));
+    assert!(
+        note < first_work,
+        "the stale checkpoint was reported after work had started:\n{err}"
+    );
+    // The training that ran is the run's own (2 rounds), not the stale one.
+    let feel = std::fs::read_to_string(out.join("feel.csv")).unwrap();
+    assert_eq!(feel.lines().count(), 1 + 2, "{feel}");
+
+    // Rerun: the checkpoint now matches and is resumed (said before the BCD).
+    let o = bin()
+        .args([
+            "run",
+            "--config",
+            cfg.to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("FEEL training resumes after round 2"), "{err}");
+}
+
+/// A two-point sweep file of tiny coupled points (no FEEL).
+const TINY_SWEEP: &str = "[base]\nfeel = { enabled = false }\nbcd = { max_iterations = 1 }\n\
+    scenario = { vehicles = 3, steps = 8 }\ndownlink = { schemes = [\"rsma\"] }\n\
+    [grid]\n\"downlink.power_dbm\" = [20, 30]\n";
+
+#[test]
+fn sweep_logs_each_point_with_an_eta_and_merge_counts_expected_and_found_points() {
+    let dir = tmpdir("sweep");
+    let spec = dir.join("sweep.toml");
+    std::fs::write(&spec, TINY_SWEEP).unwrap();
+    let shard = |i: usize| {
+        let o = bin()
+            .args([
+                "sweep",
+                "--config",
+                spec.to_str().unwrap(),
+                "--out",
+                dir.join(format!("shard-{i}")).to_str().unwrap(),
+                "--shard",
+                &format!("{i}/2"),
+            ])
+            .output()
+            .unwrap();
+        let err = String::from_utf8_lossy(&o.stderr).into_owned();
+        assert!(o.status.success(), "{err}");
+        err
+    };
+    // stderr is a pipe, not a terminal: one line per point with elapsed time and ETA.
+    let log = shard(0);
+    assert!(
+        log.lines()
+            .any(|l| l.starts_with("point 1/1 ") && l.contains("elapsed") && l.contains("ETA")),
+        "{log}"
+    );
+    let merged = dir.join("merged");
+    let merge = |extra: &[&str], inputs: &[&str]| {
+        let mut args = vec!["sweep", "merge", "--out", merged.to_str().unwrap()];
+        args.extend_from_slice(extra);
+        let paths: Vec<String> = inputs
+            .iter()
+            .map(|i| dir.join(i).to_str().unwrap().to_string())
+            .collect();
+        let o = bin().args(&args).args(&paths).output().unwrap();
+        (
+            o.status.code(),
+            String::from_utf8_lossy(&o.stderr).into_owned(),
+        )
+    };
+    // Shard 1 not run yet: the merge says so with counts and writes nothing.
+    let (code, err) = merge(&[], &["shard-0"]);
+    assert_eq!(code, Some(1), "{err}");
+    assert!(
+        err.contains("1 of 2 grid points") && err.contains("shard 1/2 not among the inputs"),
+        "{err}"
+    );
+    assert!(err.contains("shard 0/2, 1 of 1 points found"), "{err}");
+    assert!(!merged.join("sweep.csv").exists());
+    let (code, err) = merge(&["--allow-partial"], &["shard-0"]);
+    assert_eq!(code, Some(0), "{err}");
+    assert!(err.contains("warning: partial merge"), "{err}");
+    shard(1);
+    let (code, err) = merge(&[], &["shard-0", "shard-1"]);
+    assert_eq!(code, Some(0), "{err}");
+    let csv = std::fs::read_to_string(merged.join("sweep.csv")).unwrap();
+    assert!(
+        csv.starts_with("point_id,point.downlink.power_dbm,"),
+        "{}",
+        csv.lines().next().unwrap_or("")
+    );
+    assert_eq!(csv.lines().count(), 3, "{csv}");
 }

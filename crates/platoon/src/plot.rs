@@ -28,10 +28,10 @@ pub fn write_figures(
     }
     let mut scene = Scene::new(
         format!(
-            "{} trajectories ({} vehicles, {:?})",
+            "{} trajectories ({} vehicles, {})",
             s.name.to_uppercase(),
             t.num_vehicles(),
-            s.weather
+            s.weather.label()
         ),
         xr,
         (ylo - 1.0, yhi + 1.0),

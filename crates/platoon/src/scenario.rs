@@ -17,6 +17,22 @@ pub enum Weather {
     Rain,
 }
 
+impl Weather {
+    /// The road condition in words, for titles and messages ("dry road", "rainy road").
+    pub fn label(self) -> &'static str {
+        match self {
+            Weather::Dry => "dry road",
+            Weather::Rain => "rainy road",
+        }
+    }
+}
+
+impl std::fmt::Display for Weather {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
 impl std::str::FromStr for Weather {
     type Err = PlatoonError;
     fn from_str(s: &str) -> Result<Self> {

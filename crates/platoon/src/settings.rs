@@ -16,6 +16,22 @@ pub enum Backend {
     Open,
 }
 
+impl Backend {
+    /// The solver's name for messages and reports.
+    pub fn label(self) -> &'static str {
+        match self {
+            Backend::Ipopt => "IPOPT",
+            Backend::Open => "OpEn (PANOC)",
+        }
+    }
+}
+
+impl std::fmt::Display for Backend {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.label())
+    }
+}
+
 impl std::str::FromStr for Backend {
     type Err = PlatoonError;
     fn from_str(s: &str) -> Result<Self> {

@@ -193,20 +193,10 @@ pub fn check_data(config: &crate::Config) -> Result<(), String> {
     Ok(())
 }
 
-/// [`train`], stopping after the round in progress (checkpointed) when `stop` is set; an
-/// interrupted run is an error that says so.
-pub fn train_with_stop(
-    config: &crate::Config,
-    dir: &Path,
-    eval_every: usize,
-    stop: &std::sync::atomic::AtomicBool,
-    mut on_round: impl FnMut(usize, usize, Option<f64>),
-) -> Result<Vec<RoundMetrics>, String> {
+/// The federated configuration of `[feel]` (eqs 1-3: K followers, batch B, step size eta).
+fn fed_config(config: &crate::Config) -> Result<rsma_learning::FedConfig, String> {
     use rsma_learning as ln;
     let f = &config.feel;
-    let data = Path::new(&f.data);
-    let splits =
-        ln::load_dir(data, ln::SplitRule::Random, config.seed).map_err(|e| data_error(f, e))?;
     let partition = if f.split == "iid" {
         ln::fed::PartitionSpec::Iid
     } else {
@@ -222,7 +212,7 @@ pub fn train_with_stop(
             })?;
         ln::fed::PartitionSpec::Dirichlet(alpha)
     };
-    let fed = ln::FedConfig {
+    Ok(ln::FedConfig {
         vehicles: config.followers(),
         algorithm: match f.algorithm {
             crate::config::Algorithm::Fedsgd => ln::Algorithm::FedSgd,
@@ -233,7 +223,91 @@ pub fn train_with_stop(
         batch_size: f.batch_size,
         learning_rate: f.lr,
         ..ln::FedConfig::default()
-    };
+    })
+}
+
+/// What a FEEL checkpoint folder holds for a run of `config` ([`check_checkpoint`]).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum CheckpointState {
+    /// No checkpoint: the training starts at round 1.
+    Absent,
+    /// A checkpoint of these settings and data after `round` rounds: the training resumes.
+    Resumable { round: usize },
+    /// A checkpoint of other settings, other data, or more rounds than `feel.rounds`: it can
+    /// not be resumed, and a run of `config` starts afresh. The text says why.
+    Stale(String),
+}
+
+/// Checks, before any other work of a run, what the checkpoint in `dir` is for this run: so
+/// that a run whose FEEL stage would refuse its checkpoint says so before its BCD. A
+/// checkpoint that cannot be read, or a diverged run of the same settings (which would diverge
+/// again: the training is deterministic), is an error. Reads the data only when a checkpoint
+/// of the same settings is there (its fingerprint decides).
+pub fn check_checkpoint(config: &crate::Config, dir: &Path) -> Result<CheckpointState, String> {
+    use rsma_learning as ln;
+    let path = dir.join(ln::run::CHECKPOINT_FILE);
+    if !path.exists() {
+        return Ok(CheckpointState::Absent);
+    }
+    let (header, _) = ln::checkpoint::load(&path).map_err(|e| e.to_string())?;
+    let rounds = config.feel.rounds;
+    if header.config != fed_config(config)? {
+        return Ok(CheckpointState::Stale(format!(
+            "{} was written with other FEEL settings (feel.lr, feel.batch_size, feel.algorithm, \
+             feel.split, seed or the platoon size)",
+            path.display()
+        )));
+    }
+    if header.round > rounds {
+        return Ok(CheckpointState::Stale(format!(
+            "{} holds {} rounds, more than feel.rounds = {rounds}",
+            path.display(),
+            header.round
+        )));
+    }
+    let f = &config.feel;
+    let splits = ln::load_dir(Path::new(&f.data), ln::SplitRule::Random, config.seed)
+        .map_err(|e| data_error(f, e))?;
+    if header.data_fingerprint != ln::run::fingerprint(&splits) {
+        return Ok(CheckpointState::Stale(format!(
+            "{} was trained on other data than feel.data = {:?}",
+            path.display(),
+            f.data
+        )));
+    }
+    if let Some((round, (what, loss))) = header
+        .metrics
+        .iter()
+        .find_map(|r| ln::run::non_finite_loss(r).map(|l| (r.round, l)))
+    {
+        return Err(format!(
+            "{} holds a diverged FEEL run ({what} of round {round} is {loss}) of these settings; \
+             the training is deterministic and would diverge again: lower feel.lr (eta of eq 3) \
+             or raise feel.batch_size, or remove {} to retry",
+            path.display(),
+            dir.display()
+        ));
+    }
+    Ok(CheckpointState::Resumable {
+        round: header.round,
+    })
+}
+
+/// [`train`], stopping after the round in progress (checkpointed) when `stop` is set; an
+/// interrupted run is an error that says so.
+pub fn train_with_stop(
+    config: &crate::Config,
+    dir: &Path,
+    eval_every: usize,
+    stop: &std::sync::atomic::AtomicBool,
+    mut on_round: impl FnMut(usize, usize, Option<f64>),
+) -> Result<Vec<RoundMetrics>, String> {
+    use rsma_learning as ln;
+    let f = &config.feel;
+    let data = Path::new(&f.data);
+    let splits =
+        ln::load_dir(data, ln::SplitRule::Random, config.seed).map_err(|e| data_error(f, e))?;
+    let fed = fed_config(config)?;
     let mut opts = ln::RunOptions::new(dir, f.rounds);
     opts.eval_every = eval_every.max(1);
     opts.eval_images = (f.eval_images > 0).then_some(f.eval_images);
