@@ -358,15 +358,31 @@ pub fn reproduce_with(
         ),
     ];
     let mut digests = BTreeMap::new();
+    // One progress line per unit (a coupled case, the FEEL training, one platoon size of a Fig 6
+    // grid) with elapsed time and an ETA by unit count (units differ in cost: a rough guide).
+    let fig6_sizes = {
+        let mut k: Vec<usize> = plan.sizes.clone();
+        k.push(base.scenario.vehicles);
+        k.sort_unstable();
+        k.dedup();
+        k.len()
+    };
+    let grids = if plan.v2v_highway { 2 } else { 1 };
+    let clock = crate::progress::UnitClock::new(
+        3 + if plan.v2v_highway {
+            V2V_CSIT_MODES.len()
+        } else {
+            0
+        } + usize::from(feel_data.is_some())
+            + grids * fig6_sizes,
+    );
     let case = |name: &str, title: &str, c: &Config, dir: &Path| {
         let inputs = Inputs::new()
             .with("config", c)
             .with("plan", plan)
             .with("model_bits", &model_bits);
         if let Some(d) = store.resume::<CaseDigest>(name, &inputs, options.stale, note)? {
-            progress.message(&format!(
-                "{name}: done earlier with the same inputs, skipped"
-            ));
+            progress.message(&clock.finished(name, true));
             return Ok::<_, ReproduceError>(d);
         }
         progress.message(&format!("{name}: coupled run ({title})"));
@@ -376,6 +392,7 @@ pub fn reproduce_with(
         output::write_run(&r, None, dir)?;
         let d = digest(name, title, &r);
         store.put_unit(name, &inputs, &d)?;
+        progress.message(&clock.finished(name, false));
         Ok(d)
     };
     for (name, title, scenario, weather) in cases {
@@ -420,7 +437,10 @@ pub fn reproduce_with(
                 .with("data", &data_fingerprint(dir).map_err(unit_err("fig4"))?);
             let rounds: Vec<RoundMetrics> =
                 match store.resume::<Vec<RoundMetrics>>("feel", &inputs, options.stale, note)? {
-                    Some(r) => r,
+                    Some(r) => {
+                        progress.message(&clock.finished("fig4 FEEL training", true));
+                        r
+                    }
                     None => {
                         progress.message(&format!(
                             "fig4: federated training, {} rounds",
@@ -444,6 +464,7 @@ pub fn reproduce_with(
                             })
                             .map_err(unit_err("fig4"))?;
                         store.put_unit("feel", &inputs, &r)?;
+                        progress.message(&clock.finished("fig4 FEEL training", false));
                         r
                     }
                 };
@@ -483,6 +504,7 @@ pub fn reproduce_with(
         options.stale,
         &note,
         progress,
+        &clock,
     )?;
     write_fig6(&points, plan, &paper_fig6, out)?;
     let v2v_fig6 = Fig6Variant {
@@ -501,6 +523,7 @@ pub fn reproduce_with(
             options.stale,
             &note,
             progress,
+            &clock,
         )?;
         write_fig6(&p, plan, &v2v_fig6, out)?;
         p
@@ -648,6 +671,7 @@ fn latency_sweep(
     stale: StalePolicy,
     note: &dyn Fn(&str),
     progress: &dyn RunProgress,
+    clock: &crate::progress::UnitClock,
 ) -> Result<Vec<LatencyPoint>, ReproduceError> {
     let base = &variant.base;
     // Grid: (vehicles, power) pairs of the two one-dimensional sweeps, each for every CSIT
@@ -704,7 +728,9 @@ fn latency_sweep(
                 None => missing.push(*t),
             }
         }
+        let unit = format!("{} K={}", variant.key, k.saturating_sub(1));
         if missing.is_empty() {
+            progress.message(&clock.finished(&unit, true));
             continue;
         }
         progress.message(&format!(
@@ -746,6 +772,7 @@ fn latency_sweep(
         for r in results {
             out.push(r?);
         }
+        progress.message(&clock.finished(&unit, false));
     }
     Ok(out)
 }

@@ -226,8 +226,28 @@ fn the_3gpp_highway_section_is_reproduced_with_its_link_budget() {
     let out = tmp("v2v");
     let mut plan = tiny(true, 1);
     plan.v2v_highway = true;
+    let lines = Record(std::sync::Mutex::new(Vec::new()));
     let outcome =
-        reproduce::reproduce_with(&out, &plan, None, ReproduceOptions::default(), &Quiet).unwrap();
+        reproduce::reproduce_with(&out, &plan, None, ReproduceOptions::default(), &lines).unwrap();
+    // one line per unit with elapsed time and ETA: 3 + 3 coupled cases, 2 Fig 6 grids x 1 size
+    let units: Vec<String> = lines
+        .0
+        .lock()
+        .unwrap()
+        .iter()
+        .filter(|l| l.starts_with("unit "))
+        .cloned()
+        .collect();
+    assert_eq!(units.len(), 8, "{units:?}");
+    assert!(
+        units
+            .iter()
+            .all(|l| l.contains("elapsed") && l.contains("ETA")),
+        "{units:?}"
+    );
+    assert!(
+        units.last().unwrap().starts_with("unit 8/8") && units.last().unwrap().ends_with("ETA 0 s")
+    );
     let text = std::fs::read_to_string(&outcome.report).unwrap();
     assert!(
         text.contains("## Beyond the paper: the 3GPP TR 37.885 highway channel"),
@@ -267,4 +287,12 @@ fn the_3gpp_highway_section_is_reproduced_with_its_link_budget() {
     let paper = std::fs::read_to_string(out.join("fig3_s1").join("link_budget.csv")).unwrap();
     assert!(paper.lines().nth(1).unwrap().contains(",paper,"), "{paper}");
     let _ = std::fs::remove_dir_all(out);
+}
+
+/// Records every progress message.
+struct Record(std::sync::Mutex<Vec<String>>);
+impl rsma_system::run::RunProgress for Record {
+    fn message(&self, text: &str) {
+        self.0.lock().unwrap().push(text.to_string());
+    }
 }
