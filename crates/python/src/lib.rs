@@ -7,9 +7,11 @@
 //!
 //! Long calls run on a worker thread while the calling thread waits with the GIL released
 //! ([`run_blocking`]): other Python threads keep running, progress messages are handed to a
-//! Python callable, and Ctrl-C (a pending `KeyboardInterrupt`) is noticed within 20 ms.
+//! Python callable, and Ctrl-C (a pending `KeyboardInterrupt`) is noticed within 20 ms; the
+//! coupled run and FEEL training then stop their worker cooperatively (a stop flag) before the
+//! exception is raised.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::mpsc::{self, RecvTimeoutError, Sender};
 use std::sync::Arc;
 use std::time::Duration;
@@ -64,9 +66,18 @@ fn platoon_err(py: Python<'_>, e: pl::PlatoonError) -> PyErr {
 }
 
 fn config_err(py: Python<'_>, e: sys::ConfigError) -> PyErr {
-    // the config errors name their key in backquotes (`scenario.vehicles`)
     let text = e.to_string();
-    let field = text.split('`').nth(1).unwrap_or("").to_string();
+    let field = match &e {
+        sys::ConfigError::UnknownKey { key, .. }
+        | sys::ConfigError::WrongType { key, .. }
+        | sys::ConfigError::OutOfRange { key, .. } => key.clone(),
+        // a TOML/serde message ends with the key: "unknown variant `adam`, ... in `feel.algorithm`"
+        sys::ConfigError::Syntax(m) => m
+            .rsplit_once("in `")
+            .and_then(|(_, rest)| rest.split('`').next())
+            .unwrap_or("")
+            .to_string(),
+    };
     input_error(py, &field, format!("config: {text}"))
 }
 
@@ -84,13 +95,35 @@ enum Msg<T> {
     Done(T),
 }
 
+/// Worker threads of [`run_blocking`] still running (see `active_workers`).
+static ACTIVE_WORKERS: AtomicUsize = AtomicUsize::new(0);
+
+/// Counts a worker thread for as long as it lives (also when its work panics).
+struct WorkerGuard;
+impl WorkerGuard {
+    fn new() -> WorkerGuard {
+        ACTIVE_WORKERS.fetch_add(1, Ordering::SeqCst);
+        WorkerGuard
+    }
+}
+impl Drop for WorkerGuard {
+    fn drop(&mut self) {
+        ACTIVE_WORKERS.fetch_sub(1, Ordering::SeqCst);
+    }
+}
+
 /// Runs `work` on a worker thread and waits for it with the GIL released.
 ///
 /// Progress messages go to `progress` (a Python callable taking one `str`), called with the GIL
-/// on this thread. A pending signal (Ctrl-C) raises its exception here at once; the work is left
-/// to end on its own thread and its result is dropped. `stop` is set first: work that writes
-/// files checks it before writing and then writes nothing (the downlink and platoon calls write
-/// no files at all), so an interrupted call leaves no half-written output.
+/// on this thread. A pending signal (Ctrl-C) or an exception from `progress` ends the call:
+///
+/// * with a `stop` flag (work that checks one: the coupled run, FEEL training), the flag is set
+///   and this thread waits, GIL released, until the worker has stopped (after the BCD block
+///   solve or the FEEL round in progress; a FEEL round is checkpointed atomically), then raises
+///   the exception. So no worker outlives the call and nothing is half-written. A second Ctrl-C
+///   during that wait raises at once and leaves the worker to finish stopping on its own.
+/// * without one (the downlink and platoon calls, which write no files), the exception is
+///   raised at once and the worker's result is dropped when it ends.
 fn run_blocking<T, F>(
     py: Python<'_>,
     progress: Option<&Bound<'_, PyAny>>,
@@ -102,36 +135,57 @@ where
     F: FnOnce(&Sender<Msg<T>>) -> T + Send + 'static,
 {
     let (tx, mut rx) = mpsc::channel::<Msg<T>>();
-    std::thread::Builder::new()
+    let guard = WorkerGuard::new();
+    let worker = std::thread::Builder::new()
         .name("rsma-iov-worker".into())
         .spawn(move || {
+            let _guard = guard;
             let r = work(&tx);
             let _ = tx.send(Msg::Done(r));
         })
         .map_err(|e| SolverError::new_err(format!("cannot start a worker thread: {e}")))?;
+    // the worker has sent its result and only exits: wait for that, so that it is no longer
+    // counted by `active_workers` when this call returns
+    let join = move || {
+        let _ = py.allow_threads(move || worker.join());
+    };
+    let mut stopping: Option<PyErr> = None;
     loop {
         // the receiver is Send but not Sync: move it into the GIL-free closure and back
         let (m, back) = py.allow_threads(move || (rx.recv_timeout(Duration::from_millis(20)), rx));
         rx = back;
-        match m {
-            Ok(Msg::Done(r)) => return Ok(r),
-            Ok(Msg::Progress(text)) => {
-                if let Some(cb) = progress {
-                    cb.call1((text,))?;
-                }
+        let failed = match m {
+            Ok(Msg::Done(r)) => {
+                join();
+                return match stopping {
+                    Some(e) => Err(e),
+                    None => Ok(r),
+                };
             }
-            Err(RecvTimeoutError::Timeout) => {
-                if let Err(e) = py.check_signals() {
-                    if let Some(stop) = &stop {
-                        stop.store(true, Ordering::SeqCst);
-                    }
-                    return Err(e);
-                }
+            // signals are checked after every message too: a worker reporting more often than
+            // every 20 ms must not hide a Ctrl-C
+            Ok(Msg::Progress(text)) => match (&stopping, progress) {
+                (None, Some(cb)) => cb.call1((text,)).err(),
+                _ => None,
             }
+            .or_else(|| py.check_signals().err()),
+            Err(RecvTimeoutError::Timeout) => py.check_signals().err(),
             Err(RecvTimeoutError::Disconnected) => {
-                return Err(SolverError::new_err(
-                    "the worker thread panicked (a bug: please report it with the inputs)",
-                ))
+                return Err(stopping.unwrap_or_else(|| {
+                    SolverError::new_err(
+                        "the worker thread panicked (a bug: please report it with the inputs)",
+                    )
+                }))
+            }
+        };
+        if let Some(e) = failed {
+            match (&stop, stopping.is_some()) {
+                (Some(flag), false) => {
+                    flag.store(true, Ordering::SeqCst);
+                    stopping = Some(e);
+                }
+                // no flag to stop the work with, or a second Ctrl-C while waiting for it
+                _ => return Err(e),
             }
         }
     }
@@ -531,7 +585,12 @@ fn config_from(
     sys::Config::from_toml_str(&text).map_err(|e| config_err(py, e))
 }
 
-struct Progress(Sender<Msg<RunOut>>);
+/// The coupled run's progress sink: messages to the calling thread, and the stop flag that
+/// [`run_blocking`] sets on Ctrl-C.
+struct Progress {
+    tx: Sender<Msg<RunOut>>,
+    stop: Arc<AtomicBool>,
+}
 
 /// A failure inside a worker: typed engine errors become the matching Python exception.
 enum Failure {
@@ -562,21 +621,40 @@ fn failure_err(py: Python<'_>, f: Failure) -> PyErr {
 
 impl sys::run::RunProgress for Progress {
     fn message(&self, text: &str) {
-        let _ = self.0.send(Msg::Progress(text.to_string()));
+        let _ = self.tx.send(Msg::Progress(text.to_string()));
     }
+    fn stop_requested(&self) -> bool {
+        self.stop.load(Ordering::SeqCst)
+    }
+}
+
+/// The progress line of a FEEL round, as `rsma-iov run` prints it (without the timing).
+fn feel_line(n: usize, total: usize, acc: Option<f64>) -> String {
+    format!(
+        "feel: round {n}/{total}{}",
+        acc.map_or(String::new(), |a| format!(
+            ", test accuracy {:.2}%",
+            100.0 * a
+        ))
+    )
 }
 
 /// Native `run`: the coupled system (`rsma-iov run`); returns the summary JSON text.
 #[pyfunction]
-#[pyo3(signature = (toml_text=None, json_text=None, out=None, progress=None))]
+#[pyo3(signature = (toml_text=None, json_text=None, out=None, progress=None, config_dir=None))]
 fn run(
     py: Python<'_>,
     toml_text: Option<&str>,
     json_text: Option<&str>,
     out: Option<std::path::PathBuf>,
     progress: Option<Bound<'_, PyAny>>,
+    config_dir: Option<std::path::PathBuf>,
 ) -> PyResult<String> {
-    let config = config_from(py, toml_text, json_text)?;
+    let mut config = config_from(py, toml_text, json_text)?;
+    if let Some(dir) = &config_dir {
+        // as `rsma-iov run --config`: a relative feel.data is taken from the file's directory
+        config.resolve_paths(dir);
+    }
     if config.feel.enabled && out.is_none() {
         return Err(input_error(
             py,
@@ -584,52 +662,48 @@ fn run(
             "feel.enabled = true trains the CNN with checkpoints: pass out=DIR, or set feel.enabled = false".into(),
         ));
     }
+    if config.feel.enabled {
+        // before the BCD, not after it, as the CLI does
+        sys::feel::check_data(&config).map_err(|e| input_error(py, "feel.data", e))?;
+    }
     let stop = Arc::new(AtomicBool::new(false));
-    let r = run_blocking(
-        py,
-        progress.as_ref(),
-        Some(stop.clone()),
-        move |tx| -> RunOut {
-            let p = Progress(tx.clone());
-            let model_bits = sys::model_bits(&config);
-            let run = sys::run::run_coupled(&config, model_bits, &p)?;
-            if stop.load(Ordering::SeqCst) {
-                return Err(Failure::Other("interrupted".into()));
+    let flag = stop.clone();
+    let r = run_blocking(py, progress.as_ref(), Some(stop), move |tx| -> RunOut {
+        let p = Progress {
+            tx: tx.clone(),
+            stop: flag,
+        };
+        let model_bits = sys::model_bits(&config);
+        let run = sys::run::run_coupled(&config, model_bits, &p)?;
+        let feel = match (&out, config.feel.enabled) {
+            (Some(dir), true) => {
+                // as `rsma-iov run`: the configuration's evaluation period, the same stop rule
+                let eval_every = config.feel.eval_every;
+                let rounds = sys::feel::train_with_stop(
+                    &config,
+                    &dir.join("feel_training"),
+                    eval_every,
+                    &p.stop,
+                    |n, total, acc| {
+                        if n % eval_every == 0 || n == total {
+                            p.message(&feel_line(n, total, acc));
+                        }
+                    },
+                )?;
+                Some(sys::feel_curves(&run, rounds))
             }
-            let feel = match (&out, config.feel.enabled) {
-                (Some(dir), true) => {
-                    let eval_every = (config.feel.rounds / 15).max(1);
-                    let rounds = sys::feel::train(
-                        &config,
-                        &dir.join("feel_training"),
-                        eval_every,
-                        |n, total, acc| {
-                            if n % eval_every == 0 || n == total {
-                                p.message(&format!(
-                                    "feel: round {n}/{total}{}",
-                                    acc.map_or(String::new(), |a| format!(
-                                        ", test accuracy {:.2}%",
-                                        100.0 * a
-                                    ))
-                                ));
-                            }
-                        },
-                    )?;
-                    Some(sys::feel_curves(&run, rounds))
-                }
-                _ => None,
-            };
-            if stop.load(Ordering::SeqCst) {
-                return Err(Failure::Other("interrupted".into()));
-            }
-            if let Some(dir) = &out {
-                sys::output::write_run(&run, feel.as_ref(), dir)
-                    .map_err(|e| Failure::Other(e.to_string()))?;
-            }
-            serde_json::to_string(&sys::output::summary(&run, feel.as_ref()))
-                .map_err(|e| Failure::Other(e.to_string()))
-        },
-    )?;
+            _ => None,
+        };
+        if p.stop_requested() {
+            return Err(sys::run::SystemError::Stopped.into());
+        }
+        if let Some(dir) = &out {
+            sys::output::write_run(&run, feel.as_ref(), dir)
+                .map_err(|e| Failure::Other(e.to_string()))?;
+        }
+        serde_json::to_string(&sys::output::summary(&run, feel.as_ref()))
+            .map_err(|e| Failure::Other(e.to_string()))
+    })?;
     r.map_err(|f| failure_err(py, f))
 }
 
@@ -652,19 +726,24 @@ fn feel_train(
             "invalid `eval_every`: must be >= 1".into(),
         ));
     }
-    let r = run_blocking(py, progress.as_ref(), None, move |tx| -> RunOut {
-        let rounds = sys::feel::train(&config, &out, eval_every, |n, total, acc| {
-            let _ = tx.send(Msg::Progress(format!(
-                "feel: round {n}/{total}{}",
-                acc.map_or(String::new(), |a| format!(
-                    ", test accuracy {:.2}%",
-                    100.0 * a
-                ))
-            )));
-        })?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let r = run_blocking(py, progress.as_ref(), Some(stop), move |tx| -> RunOut {
+        let rounds =
+            sys::feel::train_with_stop(&config, &out, eval_every, &flag, |n, total, acc| {
+                let _ = tx.send(Msg::Progress(feel_line(n, total, acc)));
+            })?;
         serde_json::to_string(&rounds).map_err(|e| Failure::Other(e.to_string()))
     })?;
     r.map_err(|f| failure_err(py, f))
+}
+
+/// Worker threads of long calls still running: 0 after a coupled run or FEEL training returned,
+/// also when it was interrupted (it stops its worker before raising). A downlink `latency` or
+/// `platoon_simulate` interrupted by Ctrl-C leaves its worker to finish in the background.
+#[pyfunction]
+fn active_workers() -> usize {
+    ACTIVE_WORKERS.load(Ordering::SeqCst)
 }
 
 /// Version of the Rust crates this module was built from.
@@ -685,6 +764,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(platoon_simulate, m)?)?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(feel_train, m)?)?;
+    m.add_function(wrap_pyfunction!(active_workers, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;
     Ok(())
 }

@@ -69,3 +69,28 @@ def case_json(case, scheme, **extra):
     }
     doc.update(extra)
     return json.dumps(doc)
+
+
+def write_idx_dir(d, n_train, n_test):
+    """Four MNIST-format IDX files of 28x28 images in `d`: class c lights a short vertical bar
+    at a class-specific height (the CLI tests' data: learnable, no MNIST download in CI)."""
+    import struct
+
+    d.mkdir(parents=True, exist_ok=True)
+    for n, images, labels in (
+        (n_train, "train-images-idx3-ubyte", "train-labels-idx1-ubyte"),
+        (n_test, "t10k-images-idx3-ubyte", "t10k-labels-idx1-ubyte"),
+    ):
+        lab = (np.arange(n) * 7 % 10).astype(np.uint8)
+        pix = np.zeros((n, 28, 28), dtype=np.uint8)
+        for i, c in enumerate(lab):
+            pix[i, 2 + 2 * int(c) : 6 + 2 * int(c), 10] = 255
+        (d / images).write_bytes(struct.pack(">IIII", 0x803, n, 28, 28) + pix.tobytes())
+        (d / labels).write_bytes(struct.pack(">II", 0x801, n) + lab.tobytes())
+    return d
+
+
+@pytest.fixture(scope="session")
+def idx_data(tmp_path_factory):
+    """A tiny MNIST-format data set: 120 training (20 of them validation) and 30 test images."""
+    return write_idx_dir(tmp_path_factory.mktemp("idx"), 120, 30)

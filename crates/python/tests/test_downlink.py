@@ -3,6 +3,7 @@
 import _thread
 import json
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -237,3 +238,103 @@ def test_ctrl_c_raises_keyboard_interrupt(ula_case):
         timer.cancel()
     # the module still works afterwards
     assert solve(ula_case, "mulp").feasible
+    # the latency planner has no stop flag: its worker finishes the solve in the background
+    # (discarding the result; it writes nothing) and then ends. Wait for it, so that it does
+    # not compete with the next tests and the worker counts they check start from zero.
+    for _ in range(6000):
+        if ri._native.active_workers() == 0:
+            break
+        time.sleep(0.05)
+    assert ri._native.active_workers() == 0
+
+
+# --- evaluate() on the user's own precoders: closed forms (eqs 6-9 and NOMA's SIC) ------------
+
+W, N0 = 1e6, -174.0
+SIGMA2 = 10 ** (N0 / 10) * 1e-3 * W  # noise power (W) over the band
+
+
+def own(scheme, H, common, private, rth, **kw):
+    return ri.downlink.evaluate(
+        H, ri.downlink.Precoders(common, np.asarray(private, dtype=complex)), scheme=scheme,
+        power_dbm=30.0, bandwidth_hz=W, noise_psd_dbm_hz=N0, unicast_min_bps=rth, **kw,
+    )
+
+
+def test_evaluate_orthogonal_channels_closed_form():
+    # h_1 = a e^{j0.3} e_1, h_2 = b e^{-j1.1} e_2: private streams along e_k do not interfere,
+    # so R^p_k = W log2(1 + |h_k^H p_k|^2 / sigma^2) (eq 9) whatever the phases, and the common
+    # stream sees its own user's private stream as interference (eq 6 -> eq 8).
+    a, b = 1e-6, 2e-6
+    H = np.array([[a * np.exp(0.3j), 0], [0, b * np.exp(-1.1j)]])
+    p1, p2, pc = 0.05, 0.02, 0.3
+    private = [[np.sqrt(p1) * np.exp(0.7j), 0], [0, np.sqrt(p2) * 1j]]
+    common = np.sqrt(pc / 2) * np.array([1.0, np.exp(2.0j)])
+    rp = W * np.log2(1 + np.array([a**2 * p1, b**2 * p2]) / SIGMA2)
+    rc = W * np.log2(1 + np.array([a**2, b**2]) * pc / 2 / (np.array([a**2 * p1, b**2 * p2]) + SIGMA2))
+    # user 1's demand is met by its private stream, user 2's needs 0.4 Mbit/s of the common one
+    rth = np.array([rp[0] - 1e5, rp[1] + 4e5])
+
+    rs = own("rsma", H, common, private, rth)
+    np.testing.assert_allclose(rs.private_bps, rp, rtol=1e-12)
+    np.testing.assert_allclose(rs.common_per_user_bps, rc, rtol=1e-12)
+    assert rs.common_rate_bps == pytest.approx(rc.min(), rel=1e-12)
+    np.testing.assert_allclose(rs.common_split_bps, [0.0, 4e5], rtol=1e-9, atol=1e-6)
+    assert rs.multicast_bps == pytest.approx(rc.min() - 4e5, rel=1e-12)
+    assert rs.feasible and rs.decoding_order is None
+
+    # MU-LP: no split; the demand of user 2 is not met by its private stream -> infeasible
+    mu = own("mulp", H, common, private, rth)
+    assert mu.multicast_bps == pytest.approx(rc.min(), rel=1e-12)
+    np.testing.assert_allclose(mu.common_split_bps, [0.0, 0.0])
+    assert not mu.feasible
+    assert own("mulp", H, common, private, rp * (1 - 1e-9)).feasible
+
+    # RS with demands the common stream cannot carry: C0 < 0 and infeasible
+    big = own("rsma", H, common, private, rp + rc.min())
+    assert big.multicast_bps < 0 and not big.feasible
+
+
+def test_evaluate_noma_degraded_broadcast_closed_form():
+    # one antenna, |h_1| < |h_2|: SIC order (1, 2); user 1's stream is decoded by both users
+    # with user 2's stream as interference (its rate is the smaller of the two), user 2 decodes
+    # its own after cancelling user 1's: R_2 = W log2(1 + |h_2|^2 P_2 / sigma^2).
+    a, b = 1e-6, 3e-6
+    H = np.array([[a], [b * 1j]])
+    p1, p2 = 0.2, 0.01
+    r1 = W * min(np.log2(1 + g**2 * p1 / (g**2 * p2 + SIGMA2)) for g in (a, b))
+    r2 = W * np.log2(1 + b**2 * p2 / SIGMA2)
+    rth = np.array([1e6, 2e6])
+    rep = own("noma", H, None, [[np.sqrt(p1)], [np.sqrt(p2)]], rth)
+    assert rep.decoding_order == [0, 1]
+    np.testing.assert_allclose(rep.private_bps, [r1, r2], rtol=1e-12)
+    assert rep.multicast_bps == pytest.approx(min(r1 - 1e6, r2 - 2e6), rel=1e-12)
+    assert rep.feasible == (min(r1 - 1e6, r2 - 2e6) >= 0)
+    assert rep.common_rate_bps is None and rep.common_split_bps is None
+
+
+def test_evaluate_csit_error_is_extra_noise():
+    # eq 12: an error variance s_k adds s_k (||p_c||^2 + sum ||p_i||^2) to the common stream's
+    # noise and s_k sum ||p_i||^2 to the private one's; the rates fall, the perfect case is s = 0.
+    H = np.array([[1e-6, 0], [0, 2e-6]])
+    private = [[np.sqrt(0.05), 0], [0, np.sqrt(0.02)]]
+    common = np.sqrt(0.15) * np.ones(2)
+    perfect = own("rsma", H, common, private, [1e5, 1e5])
+    zero = own("rsma", H, common, private, [1e5, 1e5], csit_error=np.zeros(2))
+    noisy = own("rsma", H, common, private, [1e5, 1e5], csit_error=np.full(2, 0.05))
+    np.testing.assert_array_equal(zero.private_bps, perfect.private_bps)
+    assert np.all(noisy.private_bps < perfect.private_bps)
+    assert np.all(noisy.common_per_user_bps < perfect.common_per_user_bps)
+
+
+def test_evaluate_bad_precoders_name_the_field():
+    H = np.array([[1e-6, 0], [0, 2e-6]])
+    with pytest.raises(ri.InputError) as e:  # RS needs a common precoder
+        own("rsma", H, None, [[0.1, 0], [0, 0.1]], [1e5, 1e5])
+    assert e.value.field == "precoders.common"
+    with pytest.raises(ri.InputError) as e:  # three private precoders for two users
+        own("rsma", H, np.ones(2), [[0.1, 0], [0, 0.1], [0.1, 0.1]], [1e5, 1e5])
+    assert e.value.field.startswith("precoders.private")
+    with pytest.raises(ri.InputError) as e:  # common precoder of the wrong length
+        own("mulp", H, np.ones(3), [[0.1, 0], [0, 0.1]], [1e5, 1e5])
+    assert e.value.field == "precoders.common"

@@ -38,3 +38,60 @@ def test_run_summary_and_config_errors():
     assert e.value.field == "scenario.vehicles"
     with pytest.raises(ri.InputError):
         ri.run(config={"scenario": {"vehicless": 3}})
+
+
+# --- Ctrl-C in a coupled run: the worker stops (RunProgress::stop_requested), nothing written --
+
+import _thread
+import os
+
+from conftest import write_idx_dir
+
+QUICK = {"feel": {"enabled": False}, "scenario": {"vehicles": 3, "steps": 20},
+         "bcd": {"max_iterations": 3}, "downlink": {"schemes": ["mulp"]}}
+
+
+def interrupt_at(needle):
+    def cb(text):
+        if needle in text:
+            _thread.interrupt_main()  # Ctrl-C
+    return cb
+
+
+def test_ctrl_c_during_the_bcd_stops_the_run_and_writes_nothing(tmp_path):
+    out = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        ri.run(config=QUICK, out=out, progress=interrupt_at("BCD iteration 0"))
+    assert ri._native.active_workers() == 0  # returned after the worker stopped
+    assert not out.exists() or not any(out.iterdir())
+    # the same run uninterrupted goes on past iteration 0 (crates/system/tests/stop.rs shows the
+    # stop ends it before iteration 1) and writes its outputs
+    lines = []
+    res = ri.run(config=QUICK, out=out, progress=lines.append)
+    assert any("BCD iteration 1" in l for l in lines), lines
+    assert (out / "summary.json").exists() and res
+
+
+def test_ctrl_c_during_feel_training_of_a_run_keeps_only_the_checkpoint(tmp_path):
+    data = write_idx_dir(tmp_path / "idx", 120, 30)
+    cfg = dict(QUICK, bcd={"max_iterations": 1},
+               feel={"enabled": True, "data": str(data), "rounds": 100000, "eval_every": 1,
+                     "eval_images": 0, "lr": 0.1, "batch_size": 8})
+    out = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        ri.run(config=cfg, out=out, progress=interrupt_at("feel: round 2/"))
+    assert ri._native.active_workers() == 0
+    # no result files (no summary.json, CSVs or figures), only the complete FEEL checkpoint
+    assert sorted(os.listdir(out)) == ["feel_training"]
+    assert sorted(os.listdir(out / "feel_training")) == ["checkpoint.bin", "metrics.csv"]
+    rounds = (out / "feel_training" / "metrics.csv").read_text().strip().splitlines()[1:]
+    assert 2 <= len(rounds) < 1000, len(rounds)
+
+
+def test_run_checks_the_feel_data_before_the_bcd(tmp_path):
+    lines = []
+    cfg = dict(QUICK, feel={"enabled": True, "data": str(tmp_path / "missing")})
+    with pytest.raises(ri.InputError) as e:
+        ri.run(config=cfg, out=tmp_path / "out", progress=lines.append)
+    assert e.value.field == "feel.data" and "fetch-data" in str(e.value)
+    assert lines == []  # failed before any solve

@@ -293,8 +293,13 @@ pub fn check_checkpoint(config: &crate::Config, dir: &Path) -> Result<Checkpoint
     })
 }
 
-/// [`train`], stopping after the round in progress (checkpointed) when `stop` is set; an
-/// interrupted run is an error that says so.
+/// The error of a training stopped by its `stop` flag.
+pub const INTERRUPTED: &str =
+    "federated training was interrupted; rerun to resume from the checkpoint";
+
+/// [`train`], stopping after the round in progress (checkpointed atomically, so `dir` never
+/// holds a half-written file) when `stop` is set; a flag already set stops before the data are
+/// read. An interrupted run is the error [`INTERRUPTED`].
 pub fn train_with_stop(
     config: &crate::Config,
     dir: &Path,
@@ -303,6 +308,9 @@ pub fn train_with_stop(
     mut on_round: impl FnMut(usize, usize, Option<f64>),
 ) -> Result<Vec<RoundMetrics>, String> {
     use rsma_learning as ln;
+    if stop.load(std::sync::atomic::Ordering::SeqCst) {
+        return Err(INTERRUPTED.into());
+    }
     let f = &config.feel;
     let data = Path::new(&f.data);
     let splits =
@@ -317,9 +325,7 @@ pub fn train_with_stop(
     })
     .map_err(|e| format!("federated training: {e}"))?;
     if outcome.interrupted {
-        return Err(
-            "federated training was interrupted; rerun to resume from the checkpoint".into(),
-        );
+        return Err(INTERRUPTED.into());
     }
     Ok(outcome.rows.iter().map(RoundMetrics::from).collect())
 }

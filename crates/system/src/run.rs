@@ -28,6 +28,9 @@ pub enum SystemError {
     Bcd(#[from] bcd::BcdError),
     #[error("{0}")]
     Other(String),
+    /// The caller asked the run to stop ([`RunProgress::stop_requested`]); nothing of it is kept.
+    #[error("the run was stopped on request before it finished (nothing was written)")]
+    Stopped,
 }
 
 /// The platoon scenario and controller settings of a configuration.
@@ -516,6 +519,40 @@ pub struct CoupledRun {
 /// threads.
 pub trait RunProgress: Sync {
     fn message(&self, text: &str);
+    /// True once the caller wants the run to stop (Ctrl-C in the Python package). It is asked
+    /// before every block solve of the BCD; the run then ends with [`SystemError::Stopped`]
+    /// after the solves in progress. Default: never (the CLI exits at once on Ctrl-C instead).
+    fn stop_requested(&self) -> bool {
+        false
+    }
+}
+
+/// A BCD block that starts no solve once a stop is requested (see [`RunProgress`]).
+struct Stoppable<'a, B> {
+    block: B,
+    progress: &'a dyn RunProgress,
+}
+
+impl<B: DownlinkBlock<Error = SystemError>> DownlinkBlock for Stoppable<'_, B> {
+    type Plan = B::Plan;
+    type Error = SystemError;
+    fn solve(&mut self, t: &pl::Trajectory) -> Result<(B::Plan, DownlinkValue), SystemError> {
+        if self.progress.stop_requested() {
+            return Err(SystemError::Stopped);
+        }
+        self.block.solve(t)
+    }
+}
+
+impl<B: PlatoonBlock<Error = SystemError>> PlatoonBlock for Stoppable<'_, B> {
+    type Run = B::Run;
+    type Error = SystemError;
+    fn solve(&mut self, w: Option<&[Vec<f64>]>) -> Result<(B::Run, PlatoonValue), SystemError> {
+        if self.progress.stop_requested() {
+            return Err(SystemError::Stopped);
+        }
+        self.block.solve(w)
+    }
 }
 
 pub struct Quiet;
@@ -554,6 +591,9 @@ pub fn run_coupled_with(
         standalone: None,
     };
     let standalone = base.simulate(None)?;
+    if progress.stop_requested() {
+        return Err(SystemError::Stopped);
+    }
     let bcd_settings = BcdSettings {
         max_iterations: config.bcd.max_iterations,
         tolerance: config.bcd.tolerance,
@@ -566,11 +606,17 @@ pub fn run_coupled_with(
     };
     let one_scheme = |&scheme: &SchemeName| -> Result<SchemeResult, SystemError> {
         let t0 = Instant::now();
-        let mut downlink = DownlinkStage::new(config, scheme, model_bits, &scenario);
-        let mut platoon = PlatoonStage {
-            scenario: scenario.clone(),
-            settings: settings.clone(),
-            standalone: Some(standalone.clone()),
+        let mut downlink = Stoppable {
+            block: DownlinkStage::new(config, scheme, model_bits, &scenario),
+            progress,
+        };
+        let mut platoon = Stoppable {
+            block: PlatoonStage {
+                scenario: scenario.clone(),
+                settings: settings.clone(),
+                standalone: Some(standalone.clone()),
+            },
+            progress,
         };
         let out = bcd::run_bcd(&mut downlink, &mut platoon, &bcd_settings, |it| {
             progress.message(&format!(
@@ -597,6 +643,10 @@ pub fn run_coupled_with(
     } else {
         config.downlink.schemes.iter().map(one_scheme).collect()
     };
+    // a stop surfaces from inside the BCD as a block error: report it as the stop it is
+    if progress.stop_requested() {
+        return Err(SystemError::Stopped);
+    }
     let schemes = results.into_iter().collect::<Result<Vec<_>, _>>()?;
     Ok(CoupledRun {
         config: config.clone(),

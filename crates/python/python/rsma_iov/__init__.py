@@ -69,15 +69,23 @@ def run(
         InputError: an unknown key, a wrong type or an out-of-range value; ``.field`` is the
             dotted key (``scenario.vehicles``).
         SolverError: the run failed.
-        KeyboardInterrupt: on Ctrl-C; nothing is written to ``out`` by an interrupted call.
+        KeyboardInterrupt: on Ctrl-C. The run stops cooperatively first (after the BCD block
+            solve or FEEL round in progress, so within seconds) and the call returns only then:
+            no worker keeps running (``rsma_iov._native.active_workers()`` is 0) and no result
+            file is written to ``out``; FEEL training leaves its last complete checkpoint in
+            ``out/feel_training`` (written atomically), from which a rerun resumes. A second
+            Ctrl-C while it stops raises at once.
     """
     if config is not None and path is not None:
         raise InputError("pass either config= or path=, not both")
     toml_text = None
     json_text = None
+    config_dir = None
     if path is not None:
         with open(path, encoding="utf-8") as f:
             toml_text = f.read()
+        # a relative feel.data is taken from the file's directory, as by ``--config``
+        config_dir = _os.path.dirname(_os.path.abspath(_os.fspath(path)))
     elif config is not None:
         json_text = _json.dumps(config)
     text = _native.run(
@@ -85,5 +93,6 @@ def run(
         json_text=json_text,
         out=None if out is None else _os.fspath(out),
         progress=_progress_sink(progress),
+        config_dir=config_dir,
     )
     return _json.loads(text)

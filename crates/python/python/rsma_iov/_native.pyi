@@ -14,6 +14,9 @@ class SolverError(Exception):
     """A solver or engine failure that is not the caller's input."""
 
 def version() -> str: ...
+def active_workers() -> int:
+    """Worker threads of long calls still running (0 after an interrupted run / train)."""
+    ...
 def solve_slot(
     channels: npt.NDArray[np.complex128],
     scheme: str,
@@ -70,6 +73,7 @@ def run(
     json_text: Optional[str] = None,
     out: Optional[str] = None,
     progress: Optional[Callable[[str], Any]] = None,
+    config_dir: Optional[str] = None,
 ) -> str: ...
 def feel_train(
     json_text: str,

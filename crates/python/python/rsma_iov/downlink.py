@@ -82,8 +82,9 @@ def _status_of(doc: Mapping[str, Any]) -> Status:
 
 @dataclass(frozen=True)
 class Precoders:
-    """Precoders in sqrt(W): ``common`` (M,) complex or ``None`` (MU-LP / NOMA have no common
-    stream), ``private`` (K, M) complex, row k is the private precoder p_k of follower k."""
+    """Precoders in sqrt(W): ``common`` (M,) complex, the precoder p_c of the common stream
+    (RS and MU-LP carry the multicast on it; ``None`` for NOMA, which has none), ``private``
+    (K, M) complex, row k is the private precoder p_k of follower k."""
 
     common: Optional[np.ndarray]
     private: np.ndarray
@@ -108,7 +109,7 @@ class SlotSolution:
         common_rate_bps: min_k R^c_k (bit/s); ``None`` for NOMA or when infeasible.
         common_split_bps: (K,) C_k (bit/s), ``None`` for NOMA or when infeasible.
         private_bps: (K,) R^p_k (bit/s), ``None`` when infeasible.
-        common_precoder: (M,) complex, sqrt(W); ``None`` for MU-LP/NOMA... and when infeasible.
+        common_precoder: (M,) complex, sqrt(W); ``None`` for NOMA and when infeasible.
         private_precoders: (K, M) complex, sqrt(W); ``None`` when infeasible.
         sca_log: per SCA iteration of the winning start: dicts ``{"phase", "value_bps_per_hz"}``
             (phase 1 = feasibility, 2 = C0), plus whatever per-start records the engine reports.
@@ -242,8 +243,10 @@ class RateReport:
 
     Attributes:
         multicast_bps: C0 (bit/s) these precoders achieve with the demands met by the private
-            (and, RS, common) parts; 0 when infeasible.
-        feasible: every unicast demand met.
+            (and, RS, common) parts: RS min_k R^c_k - sum_k C_k (19d), MU-LP min_k R^c_k, NOMA
+            min_k (R_k - R^th_k). Not a valid rate unless ``feasible``: negative (RS, NOMA) when
+            the demands cannot be met, and MU-LP's ignores them.
+        feasible: every unicast demand met (and C0 >= 0).
         common_rate_bps: min_k R^c_k (RS / MU-LP), else ``None``.
         common_per_user_bps: (K,) R^c_k, else ``None``.
         common_split_bps: (K,) C_k, else ``None``.
@@ -275,16 +278,18 @@ def evaluate(
 
     Args:
         H: (K, M) complex channels, as for :func:`solve_slot`.
-        precoders: a :class:`Precoders` (``sol.precoders``, or your own: ``common`` (M,) or
-            ``None``, ``private`` (K, M), sqrt(W)).
+        precoders: a :class:`Precoders` (``sol.precoders``, or your own: ``common`` (M,),
+            needed by "rsma" and "mulp", ``None`` for "noma"; ``private`` (K, M); sqrt(W)).
         scheme, power_dbm, bandwidth_hz, noise_psd_dbm_hz, unicast_min_bps, csit_error: as for
-            :func:`solve_slot` (the power budget is checked).
+            :func:`solve_slot`. ``power_dbm`` is validated but the precoders' power is not
+            checked against it: compare ``precoders.power_w`` with 10^(P/10) mW yourself.
 
     Returns:
         A :class:`RateReport`.
 
     Raises:
-        InputError: bad shapes or values (``.field`` names the field).
+        InputError: bad shapes or values (``.field`` names the field as the CLI's JSON does:
+            ``precoders.common``, ``precoders.private[1]``...).
     """
     Hc = _channels(H)
     k = Hc.shape[0]

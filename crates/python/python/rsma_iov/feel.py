@@ -25,6 +25,9 @@ def train(
     seed: int = 7,
     out: Union[str, "os.PathLike[str]"],
     eval_every: int = 10,
+    lr: Optional[float] = None,
+    batch_size: Optional[int] = None,
+    eval_images: Optional[int] = None,
     progress: Optional[Callable[[str], Any]] = None,
 ) -> List[dict]:
     """Train the CNN by federated learning (the ``[feel]`` part of a run configuration).
@@ -37,7 +40,12 @@ def train(
         split: "iid" or "dirichlet:<alpha>" (non-IID shards).
         seed: seed of shards, mini-batches and initialisation.
         out: checkpoint directory; rerunning with the same arguments resumes.
-        eval_every: evaluate on the validation and test sets every this many rounds.
+        eval_every: evaluate on the validation and test sets every this many rounds (and
+            after the last round); also the checkpoint period.
+        lr: step size eta of eq 3 (default: ``feel.lr`` of ``examples/default.toml``).
+        batch_size: each follower's mini-batch size B of eq 1 (default: ``feel.batch_size``).
+        eval_images: evaluate the rounds before the last on the first this many validation and
+            test images (0 = all; default: ``feel.eval_images``); the last round uses all.
         progress: callable receiving one line per round; default: ``logging`` ("rsma_iov").
 
     Returns:
@@ -47,8 +55,11 @@ def train(
     Raises:
         InputError: a bad value (``.field`` is the configuration key, e.g. ``feel.algorithm``).
         SolverError: missing data or a training failure.
-        KeyboardInterrupt: on Ctrl-C; the last checkpoint is complete (written atomically), and
-            the rounds after it are redone by the next call.
+        KeyboardInterrupt: on Ctrl-C. Training stops after the round in progress, which is
+            checkpointed (atomically: ``out`` never holds a half-written file), and only then
+            does the call raise, so no worker keeps running. The next call with the same
+            arguments resumes from the checkpoint and ends with the same model and metrics as
+            an uninterrupted run. A second Ctrl-C while it stops raises at once.
     """
     from . import _progress_sink
 
@@ -63,5 +74,8 @@ def train(
             "split": split,
         },
     }
+    for key, value in (("lr", lr), ("batch_size", batch_size), ("eval_images", eval_images)):
+        if value is not None:
+            config["feel"][key] = value
     text = _native.feel_train(json.dumps(config), os.fspath(out), int(eval_every), _progress_sink(progress))
     return json.loads(text)
