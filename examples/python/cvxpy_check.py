@@ -11,7 +11,9 @@ Checks on one K = 4, M = 4 ULA line-of-sight slot:
    the solver's C0;
 3. an upper bound: every precoder design has a common SINR at most the max-min multicast SNR
    of the semidefinite relaxation max t s.t. h_k^H X h_k >= t sigma^2, tr X <= P, X >= 0
-   (private streams only add interference), so C0 <= B log2(1 + t*). CVXPY solves the SDP.
+   (private streams only add interference), so C0 <= B log2(1 + t*). CVXPY solves the SDP,
+   with Clarabel, scaled to numbers near 1 (unscaled, with SNRs ~1e9, CVXPY 1.9.3's default SCS
+   called the problem unbounded).
 
 Without CVXPY the script says so and exits 0 after check 1.
 """
@@ -40,8 +42,8 @@ def main():
         g = np.array([gain(H[k], Pp[j]) for j in range(4)])
         rc[k] = B * np.log2(1 + gain(H[k], c) / (g.sum() + sigma2))
         rp[k] = B * np.log2(1 + g[k] / (g.sum() - g[k] + sigma2))
-    err = np.max(np.abs(rp - sol.private_bps) / rp)
-    print(f"1. private rates, NumPy vs Rust: max relative difference {err:.1e}")
+    err = max(np.max(np.abs(rp - sol.private_bps) / rp), abs(rc.min() - sol.common_rate_bps) / rc.min())
+    print(f"1. private rates and common rate min_k R^c_k, NumPy vs Rust: max relative difference {err:.1e}")
     ok = err < 1e-9
     try:
         import cvxpy as cp
@@ -52,17 +54,26 @@ def main():
     lp = cp.Problem(cp.Maximize(rc.min() - cp.sum(Ck)), [Ck + rp >= rth])
     lp.solve()
     rel = abs(lp.value - sol.multicast_bps) / sol.multicast_bps
-    print(f"2. C0: Rust {sol.multicast_bps / 1e6:.6f} Mbit/s, CVXPY split LP {lp.value / 1e6:.6f} Mbit/s ({lp.status}), relative difference {rel:.1e}")
+    print(f"2. C0: Rust {sol.multicast_bps / 1e6:.6f} Mbit/s, CVXPY split LP {lp.value / 1e6:.6f} Mbit/s ({lp.status}, {lp.solver_stats.solver_name}), relative difference {rel:.1e}")
     ok &= rel < 1e-6
-    X = cp.Variable((4, 4), hermitian=True)
+    # Scaled so the solver sees numbers near 1: X = P Y (tr Y <= 1) and SNRs in units of the
+    # largest single-user SNR s = P max_k ||h_k||^2 / sigma^2 (~1e9 here, too far from 1 for a
+    # conic solver's tolerances when left unscaled).
+    s = p_w * max(np.linalg.norm(h) ** 2 for h in H) / sigma2
+    G = H * np.sqrt(p_w / sigma2 / s)
+    Y = cp.Variable((4, 4), hermitian=True)
     t = cp.Variable()
-    cons = [X >> 0, cp.real(cp.trace(X)) <= p_w]
-    cons += [cp.real(np.conj(H[k]) @ X @ H[k]) >= t * sigma2 for k in range(4)]
+    cons = [Y >> 0, cp.real(cp.trace(Y)) <= 1]
+    cons += [cp.real(np.conj(G[k]) @ Y @ G[k]) >= t for k in range(4)]
     sdp = cp.Problem(cp.Maximize(t), cons)
-    sdp.solve()
-    bound = B * np.log2(1 + t.value)
-    print(f"3. C0 {sol.multicast_bps / 1e6:.3f} Mbit/s <= multicast SDR bound {bound / 1e6:.3f} Mbit/s ({sdp.status})")
-    ok &= sol.multicast_bps <= bound * (1 + 1e-6)
+    sdp.solve(solver=cp.CLARABEL if "CLARABEL" in cp.installed_solvers() else None)
+    if t.value is None or sdp.status != cp.OPTIMAL:
+        print(f"3. the multicast SDR was not solved ({sdp.status}, solver {sdp.solver_stats.solver_name})")
+        ok = False
+    else:
+        bound = B * np.log2(1 + t.value * s)
+        print(f"3. C0 {sol.multicast_bps / 1e6:.3f} Mbit/s <= multicast SDR bound {bound / 1e6:.3f} Mbit/s ({sdp.status}, {sdp.solver_stats.solver_name})")
+        ok &= sol.multicast_bps <= bound * (1 + 1e-6)
     print("all checks agree" if ok else "MISMATCH")
     return 0 if ok else 1
 
