@@ -199,12 +199,13 @@ PY
 }
 
 # --- the reference: one process, the whole grid ------------------------------------------------
-say "single-process sweep of $SPEC"
-# At the array tasks' thread count (1 CPU each): results still depend on the rayon pool size
-# (measured: with 2 threads 6 of 6 points differ from the 1-thread run, e.g. MU-LP objective
-# 7.86088 vs 7.86234), which the coupled system is being fixed for; at a fixed count two runs are
-# bit-identical. The comparison itself is exact. Drop RAYON_NUM_THREADS here once that is fixed.
-RAYON_NUM_THREADS=1 "$BIN" sweep --config "$SPEC" --out "$WORK/single" >"$WORK/single.log" 2>&1 || fail "single-process sweep failed"
+REF_THREADS=$(( $(nproc) > 1 ? $(nproc) : 2 ))
+say "single-process sweep of $SPEC ($REF_THREADS threads; the array tasks use 1)"
+# On a rayon pool of another size than the array tasks' (1 CPU each, RAYON_NUM_THREADS=1 from
+# examples/slurm-sweep.sh): results do not depend on the thread count (the coupled system's
+# latency planner uses a fixed number of warm-start runs), and the exact comparison below
+# checks that too.
+RAYON_NUM_THREADS=$REF_THREADS "$BIN" sweep --config "$SPEC" --out "$WORK/single" >"$WORK/single.log" 2>&1 || fail "single-process sweep failed"
 "$BIN" sweep merge --out "$WORK/single/merged" "$WORK/single" >/dev/null
 total=$(python3 -c 'import json,sys; d=json.load(open(sys.argv[1])); print(len(d["points"] if isinstance(d, dict) else d))' "$WORK/single/merged/sweep.json")
 [ "$total" -ge 4 ] || fail "the sweep has $total points, the test needs at least 4"
