@@ -17,12 +17,17 @@ pub enum DownlinkCommand {
         /// Result JSON; stdout when absent.
         #[arg(long)]
         output: Option<PathBuf>,
-        /// Deterministic cold starts of the multi-start SCA.
+        /// Cold starts of the multi-start SCA: the scheme's deterministic recipes, then seeded
+        /// random starts; the starts of N are a prefix of those of N + 1, so C0 never falls
+        /// as N grows.
         #[arg(long, default_value_t = SolverSettings::default().starts)]
         starts: usize,
         /// SCA iteration cap per start (Algorithm 2's N).
         #[arg(long, default_value_t = SolverSettings::default().max_sca_iterations)]
         max_sca_iterations: usize,
+        /// Skip the polish of the best starts (a tighter SCA continuation, on by default here).
+        #[arg(long)]
+        no_polish: bool,
         /// Exit non-zero (after writing the result) unless the solve converged.
         #[arg(long)]
         strict: bool,
@@ -81,6 +86,7 @@ pub fn run(cmd: DownlinkCommand) -> anyhow::Result<()> {
             output,
             starts,
             max_sca_iterations,
+            no_polish,
             strict,
         } => {
             let text = read(&input)?;
@@ -89,6 +95,7 @@ pub fn run(cmd: DownlinkCommand) -> anyhow::Result<()> {
             let settings = SolverSettings::builder()
                 .starts(starts)
                 .max_sca_iterations(max_sca_iterations)
+                .polish(!no_polish)
                 .threads(0)
                 .build();
             let sol = solve_slot(&problem, &settings)?;

@@ -34,6 +34,7 @@ pub mod montecarlo;
 pub mod problem;
 pub mod rates;
 mod sca;
+pub mod sdr;
 pub mod settings;
 mod slot;
 pub mod starts;

@@ -571,6 +571,10 @@ pub(crate) struct ScaRun {
     /// [`point_objective`] on the normalised problem: the internal objective that the
     /// independent evaluator [`crate::rates::evaluate`] must reproduce in physical units.
     pub c0: f64,
+    /// The stopping rule's last measured change |obj^n - obj^(n-1)| (or, after a rejected
+    /// step, the subproblem's predicted gain) divided by max(1, |obj|) (the power for the
+    /// minimum-power SCA); infinite when the rule was never evaluated.
+    pub last_change: f64,
 }
 
 fn conic_settings(s: &SolverSettings) -> DefaultSettings<f64> {
@@ -761,6 +765,8 @@ fn run_inner(
     };
     let mut equilibrated: Option<SolverCache> = None;
     let mut beta = 1.0;
+    // the last change of the objective the stopping rule saw, relative to its scale
+    let mut last_change = f64::INFINITY;
     // IterationLimit unless a `break` below says otherwise
     let mut status_out = ScaStatus::IterationLimit;
     for it in 0..settings.max_sca_iterations {
@@ -872,6 +878,7 @@ fn run_inner(
                     vn.abs().max(1.0)
                 };
                 let done = (vn - value).abs() <= settings.tolerance * scale;
+                last_change = (vn - value).abs() / scale;
                 if !acceptable {
                     // A rejected step: keep the last good point. The subproblem is a minorant
                     // of the SCA value tight at the current point (28-29), so its optimum
@@ -882,6 +889,9 @@ fn run_inner(
                     let predicted =
                         -data.value_scale * data.q.iter().zip(&x).map(|(a, b)| a * b).sum::<f64>();
                     let no_gain = predicted - value <= settings.tolerance * scale;
+                    if no_gain {
+                        last_change = (predicted - value).max(0.0) / scale;
+                    }
                     let meets = noma_free || feasn;
                     status_out = if (done && meets) || no_gain {
                         ScaStatus::Converged
@@ -947,5 +957,6 @@ fn run_inner(
         iterations,
         log,
         failure,
+        last_change,
     })
 }

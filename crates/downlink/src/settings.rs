@@ -74,6 +74,20 @@ pub struct SolverSettings {
     /// and cost ~16% of the time on K=4, M=4, and with it off a solver can be re-used across
     /// starts without its scaling (hence the last digits) depending on the start order.
     pub conic_equilibrate: bool,
+    /// Polish the best start: continue its SCA with `polish_tolerance`, `polish_conic_tolerance`
+    /// and up to `polish_max_sca_iterations` more iterations, so that the returned point is a
+    /// stationary point to ~1e-6 relative (docs/model/downlink.md, "Polish"). Its status is the
+    /// slot's status. Off by default in the library (it cost 1.5x the time of a K = 4, M = 4
+    /// slot for C0 gains below 2e-4 relative, docs/design/downlink.md); the CLI's
+    /// `downlink solve` turns it on (`--no-polish` to skip).
+    pub polish: bool,
+    /// Stopping rule of the polish: |obj^n - obj^(n-1)| <= polish_tolerance * max(1, |obj|).
+    pub polish_tolerance: f64,
+    /// SCA iteration limit of the polish.
+    pub polish_max_sca_iterations: usize,
+    /// Clarabel's gap/feasibility tolerances during the polish (tighter than the stopping rule,
+    /// so that a rejected step can certify stationarity).
+    pub polish_conic_tolerance: f64,
 }
 
 impl Default for SolverSettings {
@@ -93,6 +107,10 @@ impl Default for SolverSettings {
             conic_refinement_reltol: 1e-10,
             rate_cone: RateCone::Auto,
             conic_equilibrate: false,
+            polish: false,
+            polish_tolerance: 1e-7,
+            polish_max_sca_iterations: 100,
+            polish_conic_tolerance: 1e-9,
         }
     }
 }
@@ -137,6 +155,10 @@ impl SolverSettingsBuilder {
     setter!(conic_refinement_reltol, f64);
     setter!(rate_cone, RateCone);
     setter!(conic_equilibrate, bool);
+    setter!(polish, bool);
+    setter!(polish_tolerance, f64);
+    setter!(polish_max_sca_iterations, usize);
+    setter!(polish_conic_tolerance, f64);
 
     /// Finish; clamps `max_sca_iterations` to at least 1.
     pub fn build(mut self) -> SolverSettings {

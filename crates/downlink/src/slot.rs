@@ -48,7 +48,8 @@ pub struct SlotSolution {
     pub total_iterations: usize,
     /// Per-SCA-iteration log of the winning start (Fig 10).
     pub log: Vec<IterationLog>,
-    /// Every start's outcome, in the order tried (the MU-LP pre-solve of RS not included).
+    /// Every start's outcome, in the order tried (the MU-LP pre-solve of RS not included),
+    /// then the polish of the best start (`polish(<start>)`) when `SolverSettings::polish` is on.
     pub start_log: Vec<StartLog>,
     /// Starts tried / feasible.
     pub starts_tried: usize,
@@ -66,7 +67,8 @@ pub struct SlotSolution {
 #[derive(Debug, Clone, PartialEq)]
 pub struct StartLog {
     /// Which start: a recipe name ([`starts::StartRecipe::name`]), `"warm[i]"` for the i-th
-    /// extra start, or `"mulp_optimum"` (RS started from the MU-LP solution).
+    /// extra start, `"mulp_optimum(<MU-LP start>)"` (RS started from a MU-LP solution) or
+    /// `"polish(<start>)"` (the polish of a candidate).
     pub start: String,
     /// SCA iterations of this start.
     pub iterations: usize,
@@ -137,22 +139,38 @@ fn solve_slot_inner(
         }
     }
     let mut total_iterations = 0;
-    let (best, runs) = if problem.scheme == Scheme::Rsma && settings.rs_from_mulp {
-        let (best, runs, mulp_iterations) =
+    let (runs, candidates) = if problem.scheme == Scheme::Rsma && settings.rs_from_mulp {
+        let (runs, candidates, mulp_iterations) =
             rs_from_mulp(&np, &start_list, &penalty, settings, cache)?;
         total_iterations += mulp_iterations;
-        (best, runs)
+        (runs, candidates)
     } else {
         multi_start(&np, &start_list, &penalty, settings, cache)?
     };
     total_iterations += runs.iter().map(|r| r.iterations).sum::<usize>();
     let starts_tried = runs.len();
     let starts_feasible = runs.iter().filter(|r| r.feasible).count();
+    // polish every candidate (the records), keep the best polished point
+    let mut polish_runs = Vec::new();
+    let best = if settings.polish {
+        let mut chosen = Vec::with_capacity(candidates.len());
+        for &i in &candidates {
+            let (c, p) = polish(&np, runs[i].clone(), &penalty, settings)?;
+            chosen.push(c);
+            polish_runs.push(p);
+        }
+        let all: Vec<usize> = (0..chosen.len()).collect();
+        best_of(&chosen, &all)
+    } else {
+        best_of(&runs, &candidates)
+    };
+    total_iterations += polish_runs.iter().map(|r| r.iterations).sum::<usize>();
     // the NOMA decoding order only (a whole Structure would also build the basis again)
     let order = (np.scheme == Scheme::Noma).then(|| crate::rates::noma_order(&np.g));
     let bw = problem.bandwidth_hz;
     let start_log: Vec<StartLog> = runs
         .iter()
+        .chain(&polish_runs)
         .map(|r| StartLog {
             start: r.start.clone(),
             iterations: r.iterations,
@@ -227,6 +245,46 @@ fn solve_slot_inner(
     Ok(sol)
 }
 
+/// Polish a candidate (docs/model/downlink.md, "Polish"): continue its SCA from its point
+/// with the polish stopping rule and conic tolerance, on a fresh Clarabel solver (the
+/// tolerances are set-up options). Returns (the run to report, the polish run for the start
+/// log). The polished run replaces the candidate when it meets the demands and its objective is
+/// not lower; it then carries the candidate's iterations plus its own, the candidate's log
+/// followed by its own, and its own status (the polish's stopping rule is the one the returned
+/// point met). A polish that fails keeps the candidate's point and status.
+fn polish(
+    np: &NormalizedProblem,
+    best: ScaRun,
+    penalty: &[f64],
+    settings: &SolverSettings,
+) -> Result<(ScaRun, ScaRun), DownlinkError> {
+    if best.status.is_converged() && best.last_change <= settings.polish_tolerance {
+        // the run already met the polish's stopping rule at its last iteration
+        let mut p = best.clone();
+        p.start = format!("polish({})", best.start);
+        p.iterations = 0;
+        p.log.clear();
+        return Ok((best, p));
+    }
+    let st = Structure::new(np);
+    let tight = SolverSettings {
+        tolerance: settings.polish_tolerance,
+        max_sca_iterations: settings.polish_max_sca_iterations.max(1),
+        conic_tolerance: settings.polish_conic_tolerance,
+        ..settings.clone()
+    };
+    let mut p = sca::run(&st, np, best.q.clone(), penalty, &tight, &mut None)?;
+    p.start = format!("polish({})", best.start);
+    if !(p.feasible && p.objective >= best.objective) {
+        return Ok((best, p));
+    }
+    let mut out = p.clone();
+    out.start = best.start.clone();
+    out.iterations += best.iterations;
+    out.log = best.log.iter().chain(&p.log).cloned().collect();
+    Ok((out, p))
+}
+
 /// The slot's status when no start met the demands: `Infeasible` when some start's
 /// feasibility phase converged below zero (or NOMA's max-min slack converged below zero),
 /// else the first start's status (iteration limit, numerical trouble).
@@ -271,19 +329,23 @@ fn physical_penalty(problem: &SlotProblem, pre: &Precoders, settings: &SolverSet
         .sum()
 }
 
-/// RS started from the best MU-LP solution (C_k = 0), so RS never ends below MU-LP, plus RS's
-/// own starts. The MU-LP optimum counts as one of RS's `starts`; when MU-LP is infeasible
-/// RS uses all of its cold starts. The cold starts that do not wait for MU-LP run alongside
-/// it (rayon) when `threads != 1`; the runs are returned in the order of the sequential
-/// scheme (MU-LP optimum, warm starts, cold starts), so the result does not depend on the
-/// thread count. Returns (best RS run, RS runs, MU-LP SCA iterations).
+/// RS started from the MU-LP solutions (C_k = 0), so RS never ends below MU-LP, plus RS's own
+/// starts. RS is started from every MU-LP *record* (a MU-LP start whose C0 beats every earlier
+/// one, [`records`]; the last record is the MU-LP optimum), so that the RS starts of `n` are a
+/// subset of those of `n + 1`. The MU-LP optimum counts as one of RS's `starts`; when MU-LP is
+/// infeasible RS uses all of its cold starts. The cold starts that do not wait for MU-LP run
+/// alongside it (rayon) when `threads != 1`; the runs are returned in the order of the
+/// sequential scheme (RS from the MU-LP records, warm starts, cold starts), so the result does
+/// not depend on the thread count. Returns (RS runs, the polish candidates among them: the
+/// records of the MU-LP-started runs and of the other runs, each list in its own order;
+/// MU-LP SCA iterations).
 fn rs_from_mulp(
     np: &NormalizedProblem,
     extra: &[Labelled],
     penalty: &[f64],
     settings: &SolverSettings,
     cache: Option<&mut sca::SolverCache>,
-) -> Result<(Option<ScaRun>, Vec<ScaRun>, usize), DownlinkError> {
+) -> Result<(Vec<ScaRun>, Vec<usize>, usize), DownlinkError> {
     let mut mp = np.clone();
     mp.scheme = Scheme::Mulp;
     let st = Structure::new(np);
@@ -302,49 +364,59 @@ fn rs_from_mulp(
     } else {
         rayon::join(mulp, rs_early)
     };
-    let (mulp_best, mulp_runs) = mulp_result?;
+    let (mulp_runs, mulp_records) = mulp_result?;
     let mut early_runs = early_runs?;
     let mulp_iterations = mulp_runs.iter().map(|r| r.iterations).sum();
     let mut runs = Vec::new();
-    match mulp_best {
-        Some(b) => {
-            // one start: the latency planner's solver (`cache`) serves it along a run of slots
-            runs.extend(run_starts(
-                &st,
-                np,
-                vec![("mulp_optimum".into(), b.q)],
-                penalty,
-                settings,
-                cache,
-            )?);
-            runs.append(&mut early_runs);
-        }
-        None => {
-            // no MU-LP optimum: the cold start it would have replaced is needed after all
-            let n_needed = if n_extra == 0 {
-                settings.starts.max(1)
-            } else {
-                settings.starts
-            };
-            let late: Vec<Labelled> = starts::recipes(np.scheme, n_needed)
-                .iter()
-                .skip(n_early)
-                .map(|r| (r.name(), starts::build(np, r)))
-                .collect();
-            runs.append(&mut early_runs);
-            runs.extend(run_starts(&st, np, late, penalty, settings, None)?);
-        }
+    if mulp_records.is_empty() {
+        // no MU-LP optimum: the cold start it would have replaced is needed after all
+        let n_needed = if n_extra == 0 {
+            settings.starts.max(1)
+        } else {
+            settings.starts
+        };
+        let late: Vec<Labelled> = starts::recipes(np.scheme, n_needed)
+            .iter()
+            .skip(n_early)
+            .map(|r| (r.name(), starts::build(np, r)))
+            .collect();
+        runs.append(&mut early_runs);
+        runs.extend(run_starts(&st, np, late, penalty, settings, None)?);
+        let cand = records(&runs);
+        return Ok((runs, cand, mulp_iterations));
     }
-    Ok((best_run(&runs), runs, mulp_iterations))
+    let from_mulp: Vec<Labelled> = mulp_records
+        .iter()
+        .map(|&i| {
+            (
+                format!("mulp_optimum({})", mulp_runs[i].start),
+                mulp_runs[i].q.clone(),
+            )
+        })
+        .collect();
+    // one start (the usual case): the latency planner's solver (`cache`) serves it along a
+    // run of slots
+    runs.extend(run_starts(&st, np, from_mulp, penalty, settings, cache)?);
+    let n_from_mulp = runs.len();
+    runs.append(&mut early_runs);
+    let mut cand = records(&runs[..n_from_mulp]);
+    cand.extend(
+        records(&runs[n_from_mulp..])
+            .iter()
+            .map(|i| i + n_from_mulp),
+    );
+    Ok((runs, cand, mulp_iterations))
 }
 
+/// The SCA from the extra starts and the first `starts` recipes. Returns (runs, their
+/// [`records`]).
 fn multi_start(
     np: &NormalizedProblem,
     extra: &[Labelled],
     penalty: &[f64],
     settings: &SolverSettings,
     cache: Option<&mut sca::SolverCache>,
-) -> Result<(Option<ScaRun>, Vec<ScaRun>), DownlinkError> {
+) -> Result<(Vec<ScaRun>, Vec<usize>), DownlinkError> {
     let st = Structure::new(np);
     let mut list = fitting_starts(extra, st.n_streams);
     // no cold starts only makes sense with warm starts (see `solve_slot_with_starts`)
@@ -357,7 +429,26 @@ fn multi_start(
         list.push((r.name(), starts::build(np, &r)));
     }
     let runs = run_starts(&st, np, list, penalty, settings, cache)?;
-    Ok((best_run(&runs), runs))
+    let rec = records(&runs);
+    Ok((runs, rec))
+}
+
+/// Indices of the *records* of a list of runs: the feasible runs whose objective is higher than
+/// that of every earlier feasible run. The best run is the last record. Because the start list
+/// of `n` starts is a prefix of that of `n + 1` (and every run depends only on its own start),
+/// the records of `n` starts are a prefix of the records of `n + 1`: polishing every record
+/// and keeping the best polished point makes the result non-decreasing in `n` by
+/// construction (docs/model/downlink.md, "Polish").
+fn records(runs: &[ScaRun]) -> Vec<usize> {
+    let mut best = f64::NEG_INFINITY;
+    let mut out = Vec::new();
+    for (i, r) in runs.iter().enumerate() {
+        if r.feasible && r.objective > best {
+            best = r.objective;
+            out.push(i);
+        }
+    }
+    out
 }
 
 /// The extra starts with this structure's number of streams.
@@ -424,16 +515,15 @@ fn run_starts(
     Ok(runs)
 }
 
-/// The feasible run with the largest objective (the last of equals, as `max_by` keeps).
-fn best_run(runs: &[ScaRun]) -> Option<ScaRun> {
-    runs.iter()
-        .filter(|r| r.feasible)
-        .max_by(|a, b| {
-            a.objective
-                .partial_cmp(&b.objective)
-                .unwrap_or(std::cmp::Ordering::Equal)
-        })
-        .cloned()
+/// The candidate with the largest objective (the first of equals).
+fn best_of(runs: &[ScaRun], candidates: &[usize]) -> Option<ScaRun> {
+    let mut best: Option<&ScaRun> = None;
+    for &i in candidates {
+        if best.is_none_or(|b| runs[i].objective > b.objective) {
+            best = Some(&runs[i]);
+        }
+    }
+    best.cloned()
 }
 
 pub(crate) fn to_physical(scheme: Scheme, q: &[Vec<C>], sqrt_p: f64) -> Precoders {

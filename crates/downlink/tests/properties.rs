@@ -987,3 +987,109 @@ fn extrapolation_shortens_slow_tails_without_losing_c0() {
         assert!(w[1].value >= w[0].value - 1e-9 * w[0].value.abs().max(1.0));
     }
 }
+
+#[path = "../examples/common/families.rs"]
+#[allow(dead_code)]
+mod families;
+
+/// C0 of `solve_slot` with `n` starts (checked from scratch), None when infeasible.
+fn c0_with_starts(p: &SlotProblem, n: usize, polish: bool) -> Option<f64> {
+    let s = SolverSettings::builder().starts(n).polish(polish).build();
+    let sol = solve_slot(p, &s).unwrap();
+    assert!(
+        sol.starts_tried >= n.max(1),
+        "{} starts tried",
+        sol.starts_tried
+    );
+    sol.feasible.then(|| {
+        check_consistent(p, &sol);
+        sol.multicast_bps
+    })
+}
+
+#[test]
+fn more_starts_never_lower_c0_on_a_case_where_they_help() {
+    // MONOTONE_CASE: a generated case on which the best start is a late (random) one, found
+    // with examples/start_search.rs; the start list of n is a prefix of that of n + 1 and every
+    // record is polished, so C0 cannot fall with n (docs/model/downlink.md, "Starts").
+    let case = &MONOTONE_CASE();
+    for (polish, counts) in [(true, &[1usize, 2, 8, 32][..]), (false, &[1, 32][..])] {
+        let c: Vec<f64> = counts
+            .iter()
+            .map(|&n| c0_with_starts(&case.problem, n, polish).expect("feasible case"))
+            .collect();
+        for w in c.windows(2) {
+            assert!(
+                w[1] >= w[0],
+                "{}: C0 fell with more starts: {c:?}",
+                case.label
+            );
+        }
+        assert!(
+            c[c.len() - 1] > c[0] * (1.0 + MONOTONE_MIN_GAIN),
+            "{} (polish {polish}): more starts must help on this case: {c:?}",
+            case.label
+        );
+    }
+}
+
+#[test]
+fn polished_point_is_stationary_to_1e_6() {
+    // Polish on: re-running the tight SCA from the returned precoders gains < 1e-6 relative,
+    // and the polish's status is the slot's.
+    for (model, scheme) in [
+        (
+            ChannelModel::Rician {
+                mu: 2.0,
+                k_factor: 3.0,
+            },
+            Scheme::Rsma,
+        ),
+        (ChannelModel::UlaLos { mu: 2.0 }, Scheme::Mulp),
+        (ChannelModel::Rayleigh { mu: 2.0 }, Scheme::Noma),
+    ] {
+        let h = platoon(model, 4);
+        let mut p = SlotProblem::new(scheme, B, N0, P, h, vec![2e6; 4]);
+        p.csit_error = vec![0.02; 4];
+        let s = SolverSettings::builder().polish(true).build();
+        let sol = solve_slot(&p, &s).unwrap();
+        assert!(sol.feasible, "{scheme:?}");
+        check_consistent(&p, &sol);
+        assert!(sol.status.is_converged(), "{scheme:?}: {}", sol.status);
+        assert!(
+            sol.start_log.iter().any(|l| l.start.starts_with("polish(")),
+            "{scheme:?}: the polish is in the start log"
+        );
+        let again = rsma_downlink::solve_slot_with_starts(
+            &p,
+            &SolverSettings::builder()
+                .starts(0)
+                .polish(true)
+                .tolerance(1e-8)
+                .max_sca_iterations(200)
+                .conic_tolerance(1e-9)
+                .build(),
+            std::slice::from_ref(sol.precoders.as_ref().unwrap()),
+        )
+        .unwrap();
+        assert!(again.feasible);
+        let gain = (again.multicast_bps - sol.multicast_bps) / sol.multicast_bps;
+        assert!(
+            gain < 1e-6,
+            "{scheme:?}: a further tight SCA gained {gain:.2e}"
+        );
+        // and it is a real improvement over the unpolished point, never a loss
+        let plain = solve_slot(&p, &SolverSettings::default()).unwrap();
+        assert!(sol.multicast_bps >= plain.multicast_bps * (1.0 - 1e-12));
+    }
+}
+
+/// The case of `more_starts_never_lower_c0_on_a_case_where_they_help`.
+#[allow(non_snake_case)]
+fn MONOTONE_CASE() -> families::Case {
+    // small-5: ULA line of sight, K = 3, M = 4, eps up to 0.3, R^th 8% of capacity, NOMA;
+    // start_search measured the best of 16 starts 23% above the first two (random[4] wins)
+    families::small_mix(6).remove(5)
+}
+/// Smallest relative C0 gain from 1 to 32 starts that the case must show.
+const MONOTONE_MIN_GAIN: f64 = 0.1;
