@@ -242,8 +242,8 @@ fn slot_problem(
 }
 
 fn settings(starts: Option<usize>) -> dl::SolverSettings {
-    // the same settings as `rsma-iov downlink solve`: default starts, rayon's pool
-    let mut b = dl::SolverSettings::builder().threads(0);
+    // the same settings as `rsma-iov downlink solve`: default starts, the polish, rayon's pool
+    let mut b = dl::SolverSettings::builder().threads(0).polish(true);
     if let Some(s) = starts {
         b = b.starts(s);
     }
