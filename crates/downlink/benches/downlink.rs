@@ -69,7 +69,37 @@ fn slot(c: &mut Criterion) {
         }
     }
     g.finish();
-    // K = 9, M = 16 takes seconds per solve: timed once by examples/large_case.rs
+}
+
+/// One cold slot at M = 16 antennas, K = 9 and 16 followers (issue 10's real-time target):
+/// `cargo bench -p rsma-downlink --bench downlink -- slot_m16`
+fn slot_m16(c: &mut Criterion) {
+    let mut g = c.benchmark_group("slot_m16");
+    g.sample_size(10)
+        .measurement_time(Duration::from_secs(10))
+        .warm_up_time(Duration::from_secs(1));
+    let s = SolverSettings::builder().threads(2).build();
+    for k in [9usize, 16] {
+        for scheme in [Scheme::Rsma, Scheme::Mulp, Scheme::Noma] {
+            let p = case(
+                k,
+                16,
+                scheme,
+                ChannelModel::Rician {
+                    mu: 2.0,
+                    k_factor: 5.0,
+                },
+                0.0,
+                2e6,
+            );
+            g.bench_with_input(
+                BenchmarkId::new(format!("{}-rician-t2", scheme.name()), k),
+                &p,
+                |b, p| b.iter(|| solve_slot(p, &s).unwrap()),
+            );
+        }
+    }
+    g.finish();
 }
 
 fn latency(c: &mut Criterion) {
@@ -114,5 +144,5 @@ fn latency(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, slot, latency);
+criterion_group!(benches, slot, slot_m16, latency);
 criterion_main!(benches);

@@ -4,7 +4,8 @@
 //!
 //! `cargo run --release -p rsma-downlink --example start_count`
 //! Environment: `STARTS` (default "1,2,4,8,16,32,64"), `FAMILY_SIZES` (default "10,10,10,12,60":
-//! platoon geometries (x2 schemes), Rayleigh cases, lane cases, merging slots, random mix),
+//! platoon geometries (x2 schemes), Rayleigh cases, lane cases, merging slots, random mix, and
+//! optionally small random cases),
 //! `STUDY_CSV` (a per-case CSV), RAYON_NUM_THREADS (cases run in parallel, each solve on one
 //! thread).
 use std::collections::BTreeMap;
@@ -37,7 +38,8 @@ fn list(var: &str, default: &str) -> Vec<usize> {
 fn main() {
     let configs = list("STARTS", "1,2,4,8,16,32,64");
     let sizes = list("FAMILY_SIZES", "10,10,10,12,60");
-    let cases = families::all(sizes[0], sizes[1], sizes[2], sizes[3], sizes[4]);
+    let mut cases = families::all(sizes[0], sizes[1], sizes[2], sizes[3], sizes[4]);
+    cases.extend(families::small_mix(sizes.get(5).copied().unwrap_or(0)));
     let t0 = Instant::now();
     let results: Vec<Vec<Outcome>> = cases
         .par_iter()
@@ -72,7 +74,15 @@ fn main() {
                         evaluator_rejects,
                     }
                 })
-                .collect()
+                .collect::<Vec<Outcome>>()
+        })
+        .inspect(|r: &Vec<Outcome>| {
+            // progress: one line per finished case (C0 per config, Mbit/s, and seconds)
+            let row: Vec<String> = r
+                .iter()
+                .map(|o| format!("{:.4}/{:.2}s", o.c0 / 1e6, o.seconds))
+                .collect();
+            eprintln!("{}", row.join(" "));
         })
         .collect();
     let wall = t0.elapsed().as_secs_f64();

@@ -77,7 +77,7 @@ pub struct SolverSettings {
     /// Polish the best start: continue its SCA with `polish_tolerance`, `polish_conic_tolerance`
     /// and up to `polish_max_sca_iterations` more iterations, so that the returned point is a
     /// stationary point to ~1e-6 relative (docs/model/downlink.md, "Polish"). Its status is the
-    /// slot's status. Off by default in the library (it cost 1.5x the time of a K = 4, M = 4
+    /// slot's status. Off by default in the library (it cost 1.7x the time of a K = 4, M = 4
     /// slot for C0 gains below 2e-4 relative, docs/design/downlink.md); the CLI's
     /// `downlink solve` turns it on (`--no-polish` to skip).
     pub polish: bool,
