@@ -155,6 +155,12 @@ fn solve_slot_inner(
     let best = if settings.polish {
         let mut chosen = Vec::with_capacity(candidates.len());
         for &i in &candidates {
+            if !runs[i].status.is_converged() {
+                // only converged points are refined: a run stopped by `max_sca_iterations`
+                // (or by the conic solver) keeps its point and its status
+                chosen.push(runs[i].clone());
+                continue;
+            }
             let (c, p) = polish(&np, runs[i].clone(), &penalty, settings)?;
             chosen.push(c);
             polish_runs.push(p);
