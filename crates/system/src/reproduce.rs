@@ -608,11 +608,14 @@ pub fn nonconverged_notes(
     digests: &BTreeMap<String, CaseDigest>,
     points: &[LatencyPoint],
 ) -> Vec<String> {
+    // One note per result (a case's scheme, a Fig 6 point), its kinds of non-converged solves
+    // summed (run::merge_slot_lines), so the count in the report counts results.
     let mut notes = Vec::new();
     for d in digests.values() {
         for (s, x) in &d.schemes {
-            for n in x.nonconverged() {
-                notes.push(format!("{} / {s}: {n}", d.name));
+            let lines = run::merge_slot_lines(&x.nonconverged());
+            if !lines.is_empty() {
+                notes.push(format!("{} / {s}: {}", d.name, lines.join("; ")));
             }
         }
     }
@@ -624,7 +627,7 @@ pub fn nonconverged_notes(
                 p.power_dbm,
                 p.csit,
                 p.scheme,
-                p.nonconverged.join("; ")
+                run::merge_slot_lines(&p.nonconverged).join("; ")
             ));
         }
     }

@@ -333,10 +333,12 @@ impl DownlinkPlan {
                 None => by_status.push((name, 1)),
             }
         }
-        let mut out: Vec<String> = by_status
-            .into_iter()
-            .map(|(name, c)| format!("{c} downlink slot solves ended {name}"))
-            .collect();
+        let mut out: Vec<String> = merge_slot_lines(
+            &by_status
+                .into_iter()
+                .map(|(name, c)| format!("{c} downlink slot solves ended {name}"))
+                .collect::<Vec<_>>(),
+        );
         if self.latency.post_delivery_violations > 0 {
             out.push(format!(
                 "{} post-delivery slots violate the unicast demands (19b)",
@@ -345,6 +347,38 @@ impl DownlinkPlan {
         }
         out
     }
+}
+
+/// Sums "N downlink slot solves ended STATUS" lines per status kind, the iteration at which a
+/// numerical trouble happened left out ("numerical_trouble (objective stage, iteration 8)" and
+/// "... iteration 9" count together), so each kind is one line; other lines are kept as they are.
+pub fn merge_slot_lines(lines: &[String]) -> Vec<String> {
+    const MID: &str = " downlink slot solves ended ";
+    let mut kinds: Vec<(String, usize)> = Vec::new();
+    let mut rest = Vec::new();
+    for l in lines {
+        let parsed = l.split_once(MID).and_then(|(n, status)| {
+            let n: usize = n.trim().parse().ok()?;
+            let status = match status.find(", iteration ") {
+                Some(i) => format!("{})", &status[..i]),
+                None => status.to_string(),
+            };
+            Some((n, status))
+        });
+        match parsed {
+            Some((n, status)) => match kinds.iter_mut().find(|(k, _)| *k == status) {
+                Some((_, c)) => *c += n,
+                None => kinds.push((status, n)),
+            },
+            None => rest.push(l.clone()),
+        }
+    }
+    let mut out: Vec<String> = kinds
+        .into_iter()
+        .map(|(k, n)| format!("{n} downlink slot solves ended {k}"))
+        .collect();
+    out.extend(rest);
+    out
 }
 
 /// Slot problems, eps `[follower][slot]`, distances `[follower][slot]`, TR 37.885 plan.
@@ -932,6 +966,31 @@ impl SchemeResult {
                 &link_budget(config, &self.plan),
             ),
         }
+    }
+}
+
+#[cfg(test)]
+mod merge_tests {
+    #[test]
+    fn slot_lines_are_summed_per_status_kind() {
+        let lines: Vec<String> = [
+            "1 downlink slot solves ended numerical_trouble (objective stage, iteration 10)",
+            "5 downlink slot solves ended numerical_trouble (objective stage, iteration 9)",
+            "2 downlink slot solves ended iteration_limit",
+            "3 post-delivery slots violate the unicast demands (19b)",
+            "1 downlink slot solves ended numerical_trouble (feasibility stage, iteration 2)",
+        ]
+        .map(String::from)
+        .to_vec();
+        assert_eq!(
+            super::merge_slot_lines(&lines),
+            vec![
+                "6 downlink slot solves ended numerical_trouble (objective stage)",
+                "2 downlink slot solves ended iteration_limit",
+                "1 downlink slot solves ended numerical_trouble (feasibility stage)",
+                "3 post-delivery slots violate the unicast demands (19b)",
+            ]
+        );
     }
 }
 
