@@ -15,6 +15,22 @@ pub enum PlatoonCommand {
     Simulate(SimulateArgs),
 }
 
+/// `--weather` values (a fixed set: clap lists them in --help and rejects others).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum WeatherArg {
+    Dry,
+    Rain,
+}
+
+/// `--solver` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SolverArg {
+    /// optimization_engine (PANOC), the default
+    Open,
+    /// IPOPT
+    Ipopt,
+}
+
 #[derive(Debug, Args)]
 pub struct SimulateArgs {
     /// `s1` (obstacle), `s2` (crossroad zone) or a path to a scenario JSON file (the format
@@ -25,18 +41,18 @@ pub struct SimulateArgs {
     /// `vehicles` (a value that disagrees with the file is an error).
     #[arg(long)]
     vehicles: Option<usize>,
-    /// Road condition: `dry` or `rain` (eqs 33-34).
-    #[arg(long)]
-    weather: Option<String>,
+    /// Road condition (eqs 33-34); default: the scenario's (dry for s1/s2).
+    #[arg(long, value_enum)]
+    weather: Option<WeatherArg>,
     /// Number of closed-loop steps T (dt = 0.05 s); default: the scenario's (100).
     #[arg(long)]
     steps: Option<usize>,
     /// Output directory (created if needed).
     #[arg(long, default_value = "out/platoon")]
     out: PathBuf,
-    /// NLP backend: `open` (default) or `ipopt`.
-    #[arg(long, default_value = "open")]
-    solver: String,
+    /// NLP backend of the NMPC.
+    #[arg(long, value_enum, default_value_t = SolverArg::Open)]
+    solver: SolverArg,
     /// NMPC horizon zeta (steps).
     #[arg(long)]
     horizon: Option<usize>,
@@ -76,7 +92,10 @@ fn load_scenario(a: &SimulateArgs) -> anyhow::Result<Scenario> {
         Scenario::from_file(&file, &label, k)?
     };
     if let Some(w) = &a.weather {
-        s = s.with_weather(w.parse::<Weather>()?);
+        s = s.with_weather(match w {
+            WeatherArg::Dry => Weather::Dry,
+            WeatherArg::Rain => Weather::Rain,
+        });
     }
     if let Some(t) = a.steps {
         s = s.with_steps(t);
@@ -91,7 +110,10 @@ fn write(path: &Path, text: &str) -> anyhow::Result<()> {
 
 fn simulate_cmd(a: SimulateArgs) -> anyhow::Result<()> {
     let scenario = load_scenario(&a)?;
-    let mut b = Settings::builder().backend(a.solver.parse::<Backend>()?);
+    let mut b = Settings::builder().backend(match a.solver {
+        SolverArg::Open => Backend::Open,
+        SolverArg::Ipopt => Backend::Ipopt,
+    });
     if let Some(h) = a.horizon {
         b = b.horizon(h);
     }

@@ -283,3 +283,19 @@ fn a_scenario_file_with_an_unknown_field_is_rejected() {
     assert_clean_failure(&o, "target_lane_y");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Flags with a fixed set of values are value enums: --help lists them and the default.
+#[test]
+fn weather_and_solver_are_value_enums_listed_in_help() {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_rsma-iov"))
+        .args(["platoon", "simulate", "--help"])
+        .output()
+        .expect("binary runs");
+    let help = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success());
+    assert!(help.contains("[possible values: dry, rain]"), "{help}");
+    assert!(
+        help.contains("[default: open]") && help.contains("ipopt"),
+        "{help}"
+    );
+}
