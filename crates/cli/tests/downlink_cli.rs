@@ -205,6 +205,12 @@ fn unknown_keys_and_transposed_channels_are_named() {
         [[0.01, 0.0], [0.0, 0.0025]]
     ]);
     expect_error(&c.to_string(), "transposed.json", "K users x M antennas");
+    // the message reads as one sentence (no run of spaces from a broken line continuation)
+    expect_error(
+        &c.to_string(),
+        "transposed2.json",
+        "got 3 rows of 2 entries while unicast_min_bps has 2 followers",
+    );
     // a typo inside a latency slot names the slot
     let mut s2 = good_case();
     s2["power_dBm"] = 25.into();

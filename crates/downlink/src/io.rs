@@ -183,7 +183,9 @@ pub fn slot_from_value(
         return Err(DownlinkError::invalid(
             format!("{prefix}channels"),
             format!(
-                "channels is K users x M antennas ([[ [re, im] x M ] x K]); got {k} rows of                  {cols} entries while unicast_min_bps has {n_demands} followers: the matrix                  looks transposed (write one row per follower)"
+                "channels is K users x M antennas ([[ [re, im] x M ] x K]); got {k} rows of \
+                 {cols} entries while unicast_min_bps has {n_demands} followers: the matrix \
+                 looks transposed (write one row per follower)"
             ),
         ));
     }
