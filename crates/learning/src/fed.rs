@@ -19,6 +19,7 @@ use std::time::Instant;
 
 use burn::tensor::Device;
 use rand::seq::SliceRandom;
+use rayon::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -270,6 +271,11 @@ impl FedTrainer {
 
     /// FV `k`'s gradient of eq 1 at the current model on its `step`-th mini-batch.
     pub fn local_gradient(&self, k: usize, step: usize) -> (f64, ParamVec) {
+        self.local_gradient_of(self.model(), k, step)
+    }
+
+    /// As [`FedTrainer::local_gradient`], at the parameters of `model`.
+    fn local_gradient_of(&self, model: &Cnn, k: usize, step: usize) -> (f64, ParamVec) {
         let idx = batch_indices(
             &self.shards[k],
             self.config.seed,
@@ -278,7 +284,7 @@ impl FedTrainer {
             self.config.batch_size,
         );
         let (x, y) = batch_tensors(&self.train, &idx, &self.device);
-        self.model().loss_and_grad(x, y)
+        model.loss_and_grad(x, y)
     }
 
     /// Run one communication round; returns what it did.
@@ -290,11 +296,22 @@ impl FedTrainer {
         let mut losses = Vec::with_capacity(k_total);
         match self.config.algorithm {
             Algorithm::FedSgd => {
+                // The followers' gradients are independent: computed in parallel, each on its
+                // own copy of the global model (separate autodiff leaves), and averaged in
+                // follower order, so the round is bit-identical on any thread count.
+                let global = self.model().params();
+                let locals: Vec<(f64, f64, ParamVec)> = (0..k_total)
+                    .into_par_iter()
+                    .map(|k| {
+                        let t0 = Instant::now();
+                        let local = self.model().clone().load_params(&global, &self.device);
+                        let (loss, g) = self.local_gradient_of(&local, k, n);
+                        (t0.elapsed().as_secs_f64(), loss, g)
+                    })
+                    .collect();
                 let mut grads = Vec::with_capacity(k_total);
-                for k in 0..k_total {
-                    let t0 = Instant::now();
-                    let (loss, g) = self.local_gradient(k, n);
-                    times.push(t0.elapsed().as_secs_f64());
+                for (t, loss, g) in locals {
+                    times.push(t);
                     losses.push(loss);
                     grads.push(g);
                 }
@@ -305,29 +322,42 @@ impl FedTrainer {
             Algorithm::FedAvg { local_epochs } => {
                 let global = self.model().params();
                 let total: usize = self.shards.iter().map(Vec::len).sum();
+                // local trainings in parallel, averaged in follower order (bit-identical on any
+                // thread count)
+                let trained: Vec<(f64, f64, f64, ParamVec)> = (0..k_total)
+                    .into_par_iter()
+                    .map(|k| {
+                        let t0 = Instant::now();
+                        let nk = self.shards[k].len();
+                        let steps = local_epochs * nk.div_ceil(self.config.batch_size);
+                        let mut local = self.model().clone().load_params(&global, &self.device);
+                        let mut sum = 0.0;
+                        for j in 0..steps {
+                            let idx = batch_indices(
+                                &self.shards[k],
+                                self.config.seed,
+                                k,
+                                n * steps + j,
+                                self.config.batch_size,
+                            );
+                            let (x, y) = batch_tensors(&self.train, &idx, &self.device);
+                            let (loss, g) = local.loss_and_grad(x, y);
+                            sum += loss;
+                            local = local.sgd_step(&g, lr, &self.device);
+                        }
+                        (
+                            t0.elapsed().as_secs_f64(),
+                            sum / steps as f64,
+                            nk as f64 / total as f64,
+                            local.params(),
+                        )
+                    })
+                    .collect();
                 let mut locals = Vec::with_capacity(k_total);
-                for k in 0..k_total {
-                    let t0 = Instant::now();
-                    let nk = self.shards[k].len();
-                    let steps = local_epochs * nk.div_ceil(self.config.batch_size);
-                    let mut local = self.model().clone().load_params(&global, &self.device);
-                    let mut sum = 0.0;
-                    for j in 0..steps {
-                        let idx = batch_indices(
-                            &self.shards[k],
-                            self.config.seed,
-                            k,
-                            n * steps + j,
-                            self.config.batch_size,
-                        );
-                        let (x, y) = batch_tensors(&self.train, &idx, &self.device);
-                        let (loss, g) = local.loss_and_grad(x, y);
-                        sum += loss;
-                        local = local.sgd_step(&g, lr, &self.device);
-                    }
-                    times.push(t0.elapsed().as_secs_f64());
-                    losses.push(sum / steps as f64);
-                    locals.push((nk as f64 / total as f64, local.params()));
+                for (t, loss, w, p) in trained {
+                    times.push(t);
+                    losses.push(loss);
+                    locals.push((w, p));
                 }
                 let parts: Vec<(f64, &ParamVec)> = locals.iter().map(|(w, p)| (*w, p)).collect();
                 let avg = ParamVec::weighted_sum(&parts);

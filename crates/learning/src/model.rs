@@ -17,6 +17,7 @@ use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{Linear, LinearConfig, PaddingConfig2d, Relu};
 use burn::tensor::{Device, Int, Tensor, TensorData};
 use rand::{Rng, SeedableRng};
+use rayon::prelude::*;
 use rand_chacha::ChaCha8Rng;
 
 use crate::dataset::Dataset;
@@ -257,29 +258,42 @@ impl Cnn {
     }
 
     /// Mean cross-entropy and accuracy on `data`, and the predicted labels (no autodiff).
+    ///
+    /// The batches of `batch` images are evaluated in parallel and summed in batch order, so
+    /// the result is the same on any thread count.
     pub fn evaluate(&self, data: &Dataset, batch: usize, device: &Device) -> Evaluation {
         let model = self.valid();
         let plain = device.clone().without_autodiff();
+        let idx: Vec<usize> = (0..data.len()).collect();
+        let parts: Vec<(f64, usize, Vec<u8>)> = idx
+            .par_chunks(batch.max(1))
+            .map(|chunk| {
+                let (x, y) = batch_tensors(data, chunk, &plain);
+                let logits = model.forward(x);
+                let loss = CrossEntropyLossConfig::new()
+                    .init(&plain)
+                    .forward(logits.clone(), y)
+                    .into_scalar::<f32>() as f64;
+                let pred = logits.argmax(1).into_data();
+                let mut correct = 0usize;
+                let mut predictions = Vec::with_capacity(chunk.len());
+                for (j, &i) in chunk.iter().enumerate() {
+                    let p = int_at(&pred, j);
+                    predictions.push(p as u8);
+                    if p == data.labels[i] as i64 {
+                        correct += 1;
+                    }
+                }
+                (loss * chunk.len() as f64, correct, predictions)
+            })
+            .collect();
         let mut loss_sum = 0.0;
         let mut correct = 0usize;
         let mut predictions = Vec::with_capacity(data.len());
-        let idx: Vec<usize> = (0..data.len()).collect();
-        for chunk in idx.chunks(batch.max(1)) {
-            let (x, y) = batch_tensors(data, chunk, &plain);
-            let logits = model.forward(x);
-            let loss = CrossEntropyLossConfig::new()
-                .init(&plain)
-                .forward(logits.clone(), y)
-                .into_scalar::<f32>() as f64;
-            loss_sum += loss * chunk.len() as f64;
-            let pred = logits.argmax(1).into_data();
-            for (j, &i) in chunk.iter().enumerate() {
-                let p = int_at(&pred, j);
-                predictions.push(p as u8);
-                if p == data.labels[i] as i64 {
-                    correct += 1;
-                }
-            }
+        for (l, c, p) in parts {
+            loss_sum += l;
+            correct += c;
+            predictions.extend(p);
         }
         Evaluation {
             loss: loss_sum / data.len().max(1) as f64,
