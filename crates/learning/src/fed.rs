@@ -19,9 +19,9 @@ use std::time::Instant;
 
 use burn::tensor::Device;
 use rand::seq::SliceRandom;
-use rayon::prelude::*;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
 
 use crate::dataset::{self, DataError, Dataset, Partition};
 use crate::model::{batch_tensors, Cnn, CnnConfig, Evaluation, ParamVec};

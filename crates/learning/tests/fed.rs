@@ -290,3 +290,35 @@ fn resume_after_interruption_gives_the_uninterrupted_model() {
         assert!(err.contains("--fresh"), "{err}");
     }
 }
+
+/// Rounds and evaluation run their followers and batches in parallel: the parameters and the
+/// metrics must not depend on the thread count (1 vs 3 threads, FedSGD and FedAvg).
+#[test]
+fn rounds_and_evaluation_are_bit_identical_on_any_thread_count() {
+    let data = common::synthetic(96, 12, 31);
+    let test = common::synthetic(70, 12, 32);
+    let on = |threads: usize, algorithm: Algorithm| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("a thread pool");
+        pool.install(|| {
+            let mut fed = FedTrainer::new(config(3, algorithm), data.clone()).unwrap();
+            for _ in 0..3 {
+                fed.step_round();
+            }
+            // batches of 500 would be one chunk: evaluate in chunks of 16 so that they split
+            let e = fed.model().evaluate(&test, 16, fed.device());
+            (fed.params_host(), e.loss, e.accuracy, e.predictions)
+        })
+    };
+    for algorithm in [Algorithm::FedSgd, Algorithm::FedAvg { local_epochs: 1 }] {
+        let one = on(1, algorithm);
+        let three = on(3, algorithm);
+        assert_eq!(one.0, three.0, "{algorithm:?}: parameters after 3 rounds");
+        assert_eq!(one.1.to_bits(), three.1.to_bits(), "{algorithm:?}: loss");
+        assert_eq!(one.2, three.2, "{algorithm:?}: accuracy");
+        assert_eq!(one.3, three.3, "{algorithm:?}: predictions");
+        assert_eq!(one.3.len(), 70);
+    }
+}
