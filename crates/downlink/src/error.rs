@@ -30,6 +30,13 @@ pub enum DownlinkError {
     /// The input could not be parsed.
     #[error("malformed input: {0}")]
     Parse(String),
+    /// The caller asked the work to stop (e.g. Ctrl-C in the Python binding) before it ended;
+    /// nothing of it is returned.
+    #[error("stopped on request before slot {slot}")]
+    Stopped {
+        /// The first slot not solved.
+        slot: usize,
+    },
 }
 
 impl DownlinkError {

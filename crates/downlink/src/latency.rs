@@ -8,6 +8,7 @@
 //! chunk by chunk until the model is delivered; the remaining slots are unicast-only and are
 //! solved at minimum power ([`crate::minpower`]).
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -130,6 +131,34 @@ pub fn solve_latency_with(
     settings: &SolverSettings,
     opts: &LatencyOptions,
 ) -> Result<LatencySolution, DownlinkError> {
+    solve_latency_stoppable(
+        slots,
+        model_bits,
+        dt,
+        settings,
+        opts,
+        &AtomicBool::new(false),
+    )
+}
+
+/// [`solve_latency_with`] that ends with [`DownlinkError::Stopped`] once `stop` is set: the
+/// flag is checked before every slot solve, so the planner returns within one slot's solve
+/// time (the Python binding sets it on Ctrl-C).
+pub fn solve_latency_stoppable(
+    slots: &[SlotProblem],
+    model_bits: f64,
+    dt: f64,
+    settings: &SolverSettings,
+    opts: &LatencyOptions,
+    stop: &AtomicBool,
+) -> Result<LatencySolution, DownlinkError> {
+    let stopped = |slot: usize| -> Result<(), DownlinkError> {
+        if stop.load(Ordering::Relaxed) {
+            Err(DownlinkError::Stopped { slot })
+        } else {
+            Ok(())
+        }
+    };
     let t0 = Instant::now();
     if !(dt.is_finite() && dt > 0.0) {
         return Err(DownlinkError::invalid(
@@ -199,6 +228,7 @@ pub fn solve_latency_with(
                 let mut warm = prev.clone();
                 let mut cache: crate::sca::SolverCache = None;
                 for &t in run {
+                    stopped(t)?;
                     let sol = match &warm {
                         Some(p) => crate::slot::solve_slot_warm(
                             &slots[t],
@@ -261,6 +291,7 @@ pub fn solve_latency_with(
             if !opts.post_delivery_min_power {
                 return Ok(None);
             }
+            stopped(t)?;
             solve_min_power(&slots[t], &per_slot)
                 .map(Some)
                 .map_err(|e| prefix_err(e, t))

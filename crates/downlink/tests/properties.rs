@@ -1093,3 +1093,50 @@ fn MONOTONE_CASE() -> families::Case {
 }
 /// Smallest relative C0 gain from 1 to 32 starts that the case must show.
 const MONOTONE_MIN_GAIN: f64 = 0.1;
+
+#[test]
+fn a_stop_flag_ends_the_latency_planner_with_stopped() {
+    use rsma_downlink::latency::solve_latency_stoppable;
+    use rsma_downlink::DownlinkError;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let settings = SolverSettings::default();
+    // 400 Rayleigh NOMA slots and a model that is never delivered: every slot is solved
+    let slots: Vec<SlotProblem> = (0..400)
+        .map(|t| {
+            SlotProblem::new(
+                Scheme::Noma,
+                B,
+                N0,
+                P,
+                rayleigh(3, 4, t, 20.0),
+                vec![1e6; 3],
+            )
+        })
+        .collect();
+    let opts = LatencyOptions::default();
+    // set before the call: nothing is solved
+    let set = AtomicBool::new(true);
+    match solve_latency_stoppable(&slots, 1e15, 0.05, &settings, &opts, &set) {
+        Err(DownlinkError::Stopped { slot: 0 }) => {}
+        other => panic!("expected Stopped before slot 0, got {other:?}"),
+    }
+    // set by another thread while the planner runs: it ends with Stopped, and the message
+    // names the slot it stopped before
+    let stop = AtomicBool::new(false);
+    let r = std::thread::scope(|s| {
+        s.spawn(|| {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+            stop.store(true, Ordering::SeqCst);
+        });
+        solve_latency_stoppable(&slots, 1e15, 0.05, &settings, &opts, &stop)
+    });
+    match r {
+        Err(e @ DownlinkError::Stopped { .. }) => {
+            assert!(
+                e.to_string().starts_with("stopped on request before slot "),
+                "{e}"
+            )
+        }
+        other => panic!("expected Stopped, got {:?}", other.map(|s| s.latency_slots)),
+    }
+}

@@ -195,6 +195,25 @@ pub fn simulate_with(
     comm_weights: Option<&[Vec<f64>]>,
     solver: &mut dyn NlpSolver,
 ) -> Result<SimulationResult> {
+    simulate_stoppable(
+        scenario,
+        settings,
+        comm_weights,
+        solver,
+        &std::sync::atomic::AtomicBool::new(false),
+    )
+}
+
+/// [`simulate_with`] that ends with [`PlatoonError::Stopped`] once `stop` is set: the flag is
+/// checked before every NMPC step, so it returns within one step's solve time (the Python
+/// binding sets it on Ctrl-C).
+pub fn simulate_stoppable(
+    scenario: &Scenario,
+    settings: &Settings,
+    comm_weights: Option<&[Vec<f64>]>,
+    solver: &mut dyn NlpSolver,
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<SimulationResult> {
     scenario.validate()?;
     settings.validate()?;
     check_comm_weights(scenario, comm_weights)?;
@@ -212,6 +231,9 @@ pub fn simulate_with(
     let mut records = Vec::with_capacity(t_steps);
     let mut failed = 0;
     for j in 0..t_steps {
+        if stop.load(std::sync::atomic::Ordering::Relaxed) {
+            return Err(PlatoonError::Stopped { step: j });
+        }
         let z0: Vec<State> = states
             .iter()
             .map(|s| *s.last().expect("non-empty"))

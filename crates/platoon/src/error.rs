@@ -14,6 +14,10 @@ pub enum PlatoonError {
     /// handled by the closed loop's fallback and counted).
     #[error("solver backend error: {0}")]
     Backend(String),
+    /// The caller asked the simulation to stop (e.g. Ctrl-C in the Python binding) before it
+    /// ended; nothing of it is returned.
+    #[error("stopped on request before step {step}")]
+    Stopped { step: usize },
 }
 
 impl PlatoonError {

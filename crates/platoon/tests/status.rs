@@ -190,3 +190,31 @@ fn results_are_identical_under_one_and_two_rayon_threads() {
         b.evaluation.closed_loop_cost.to_bits()
     );
 }
+
+#[test]
+fn a_stop_flag_ends_the_simulation_before_the_next_step() {
+    use rsma_platoon::closed_loop::{make_solver, simulate_stoppable};
+    use rsma_platoon::error::PlatoonError;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    let settings = reproducible();
+    // 5000 steps: minutes if the flag were ignored
+    let s = Scenario::s1(4).unwrap().with_steps(5000);
+    let mut solver = make_solver(&settings);
+    let set = AtomicBool::new(true);
+    match simulate_stoppable(&s, &settings, None, solver.as_mut(), &set) {
+        Err(PlatoonError::Stopped { step: 0 }) => {}
+        other => panic!("expected Stopped before step 0, got {:?}", other.is_ok()),
+    }
+    let stop = AtomicBool::new(false);
+    let r = std::thread::scope(|sc| {
+        sc.spawn(|| {
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            stop.store(true, Ordering::SeqCst);
+        });
+        simulate_stoppable(&s, &settings, None, solver.as_mut(), &stop)
+    });
+    match r {
+        Err(PlatoonError::Stopped { step }) => assert!(step < 5000, "{step}"),
+        other => panic!("expected Stopped, got {:?}", other.is_ok()),
+    }
+}
