@@ -3,12 +3,17 @@
 //! configuration, and the time.
 //!
 //! `cargo run --release -p rsma-downlink --example start_count`
-//! Environment: `STARTS` (default "1,2,4,8,16,32,64"), `FAMILY_SIZES` (default "10,10,10,12,60":
+//! Environment: `STARTS` (default "1,2,4,8,16,64"), `FAMILY_SIZES` (default "10,10,10,12,60":
 //! platoon geometries (x2 schemes), Rayleigh cases, lane cases, merging slots, random mix, and
 //! optionally small random cases),
-//! `STUDY_CSV` (a per-case CSV), RAYON_NUM_THREADS (cases run in parallel, each solve on one
-//! thread).
-use std::collections::BTreeMap;
+//! `STUDY_CSV` (the per-case CSV, default `target/start_count.csv`: one row per case, appended
+//! as each case finishes, so a stopped study resumes where it stopped; rows of another
+//! configuration list are not reused), RAYON_NUM_THREADS (cases run in parallel, each solve on
+//! one thread), `REPORT_ONLY` (set: no solving, the tables over the rows already in the CSV,
+//! marked as a partial study when cases are missing).
+use std::collections::{BTreeMap, HashMap};
+use std::io::Write;
+use std::sync::Mutex;
 use std::time::Instant;
 
 use rayon::prelude::*;
@@ -27,6 +32,26 @@ struct Outcome {
     evaluator_rejects: bool,
 }
 
+impl Outcome {
+    fn csv(&self) -> String {
+        format!(
+            "{},{:.4},{},{}",
+            self.c0, self.seconds, self.converged as u8, self.evaluator_rejects as u8
+        )
+    }
+
+    fn parse(f: &[&str]) -> Option<Outcome> {
+        let c0: f64 = f.first()?.parse().ok()?;
+        Some(Outcome {
+            feasible: c0.is_finite(),
+            c0,
+            seconds: f.get(1)?.parse().ok()?,
+            converged: f.get(2)? == &"1",
+            evaluator_rejects: f.get(3)? == &"1",
+        })
+    }
+}
+
 fn list(var: &str, default: &str) -> Vec<usize> {
     std::env::var(var)
         .unwrap_or_else(|_| default.into())
@@ -35,56 +60,151 @@ fn list(var: &str, default: &str) -> Vec<usize> {
         .collect()
 }
 
+/// CPU seconds of the calling thread (user + system, from /proc, 10 ms ticks): the solve's
+/// cost whatever else loads the machine. Falls back to wall time where /proc is absent.
+fn thread_cpu_s() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/thread-self/stat").ok()?;
+    // fields after the command name (which is in parentheses and may hold spaces)
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    Some((utime + stime) / 100.0)
+}
+
+fn solve(c: &families::Case, n: usize) -> Outcome {
+    let s = SolverSettings::builder().starts(n).threads(1).build();
+    let t = Instant::now();
+    let cpu0 = thread_cpu_s();
+    let sol = rsma_downlink::solve_slot(&c.problem, &s).expect("valid case");
+    let seconds = match (cpu0, thread_cpu_s()) {
+        (Some(a), Some(b)) => b - a,
+        _ => t.elapsed().as_secs_f64(),
+    };
+    let evaluator_rejects = sol.feasible
+        && match sol.precoders.as_ref() {
+            Some(pre) => {
+                let r = rates::evaluate(&c.problem, pre).expect("evaluate");
+                let internal = sol.sca_multicast_bps.unwrap_or(f64::NAN);
+                !r.feasible
+                    || (internal - r.multicast_bps).abs()
+                        > 1e-9 * r.multicast_bps.abs().max(c.problem.bandwidth_hz)
+            }
+            None => true,
+        };
+    Outcome {
+        feasible: sol.feasible,
+        c0: if sol.feasible {
+            sol.multicast_bps
+        } else {
+            f64::NAN
+        },
+        seconds,
+        converged: sol.status.is_converged(),
+        evaluator_rejects,
+    }
+}
+
 fn main() {
-    let configs = list("STARTS", "1,2,4,8,16,32,64");
+    let configs = list("STARTS", "1,2,4,8,16,64");
     let sizes = list("FAMILY_SIZES", "10,10,10,12,60");
     let mut cases = families::all(sizes[0], sizes[1], sizes[2], sizes[3], sizes[4]);
     cases.extend(families::small_mix(sizes.get(5).copied().unwrap_or(0)));
+    // Families interleaved (round robin), so that a study stopped part-way has covered every
+    // family alike; the tables below are over the cases in this order.
+    let mut by_family: BTreeMap<&str, std::collections::VecDeque<families::Case>> = BTreeMap::new();
+    for c in cases {
+        by_family.entry(c.family).or_default().push_back(c);
+    }
+    let mut cases = Vec::new();
+    while by_family.values().any(|q| !q.is_empty()) {
+        for q in by_family.values_mut() {
+            if let Some(c) = q.pop_front() {
+                cases.push(c);
+            }
+        }
+    }
+    let path = std::env::var("STUDY_CSV").unwrap_or_else(|_| "target/start_count.csv".into());
+    let mut header = String::from("case,family");
+    for n in &configs {
+        header += &format!(",c0_{n},s_{n},converged_{n},rejects_{n}");
+    }
+    // Resume: rows of this configuration list already on disk are kept, the rest recomputed.
+    let mut done: HashMap<String, Vec<Outcome>> = HashMap::new();
+    if let Ok(text) = std::fs::read_to_string(&path) {
+        let mut lines = text.lines();
+        if lines.next() == Some(header.as_str()) {
+            for line in lines {
+                let f: Vec<&str> = line.split(',').collect();
+                let parsed: Option<Vec<Outcome>> = (0..configs.len())
+                    .map(|i| Outcome::parse(f.get(2 + 4 * i..6 + 4 * i)?))
+                    .collect();
+                if let (Some(label), Some(o)) = (f.first(), parsed) {
+                    done.insert(label.to_string(), o);
+                }
+            }
+        }
+    }
+    let reused = cases.iter().filter(|c| done.contains_key(&c.label)).count();
+    let mut file = std::fs::File::create(&path).expect("create STUDY_CSV");
+    writeln!(file, "{header}").expect("write STUDY_CSV");
+    for c in &cases {
+        if let Some(r) = done.get(&c.label) {
+            let cols: Vec<String> = r.iter().map(Outcome::csv).collect();
+            writeln!(file, "{},{},{}", c.label, c.family, cols.join(",")).expect("write");
+        }
+    }
+    eprintln!(
+        "{} cases, {reused} reused from {path}, configs {configs:?}",
+        cases.len()
+    );
+    let file = Mutex::new(file);
+    let finished = std::sync::atomic::AtomicUsize::new(reused);
     let t0 = Instant::now();
-    let results: Vec<Vec<Outcome>> = cases
-        .par_iter()
+    let report_only = std::env::var_os("REPORT_ONLY").is_some();
+    // par_bridge takes the cases in order, so a stopped study has done a prefix of them
+    let fresh: HashMap<String, Vec<Outcome>> = cases
+        .iter()
+        .filter(|c| !report_only && !done.contains_key(&c.label))
+        .par_bridge()
         .map(|c| {
-            configs
-                .iter()
-                .map(|&n| {
-                    let s = SolverSettings::builder().starts(n).threads(1).build();
-                    let t = Instant::now();
-                    let sol = rsma_downlink::solve_slot(&c.problem, &s).expect("valid case");
-                    let seconds = t.elapsed().as_secs_f64();
-                    let evaluator_rejects = sol.feasible
-                        && match sol.precoders.as_ref() {
-                            Some(pre) => {
-                                let r = rates::evaluate(&c.problem, pre).expect("evaluate");
-                                let internal = sol.sca_multicast_bps.unwrap_or(f64::NAN);
-                                !r.feasible
-                                    || (internal - r.multicast_bps).abs()
-                                        > 1e-9 * r.multicast_bps.abs().max(c.problem.bandwidth_hz)
-                            }
-                            None => true,
-                        };
-                    Outcome {
-                        feasible: sol.feasible,
-                        c0: if sol.feasible {
-                            sol.multicast_bps
-                        } else {
-                            f64::NAN
-                        },
-                        seconds,
-                        converged: sol.status.is_converged(),
-                        evaluator_rejects,
-                    }
-                })
-                .collect::<Vec<Outcome>>()
-        })
-        .inspect(|r: &Vec<Outcome>| {
-            // progress: one line per finished case (C0 per config, Mbit/s, and seconds)
+            let r: Vec<Outcome> = configs.iter().map(|&n| solve(c, n)).collect();
+            let cols: Vec<String> = r.iter().map(Outcome::csv).collect();
+            if let Ok(mut f) = file.lock() {
+                writeln!(f, "{},{},{}", c.label, c.family, cols.join(",")).expect("write");
+                let _ = f.flush();
+            }
+            let i = finished.fetch_add(1, std::sync::atomic::Ordering::SeqCst) + 1;
             let row: Vec<String> = r
                 .iter()
                 .map(|o| format!("{:.4}/{:.2}s", o.c0 / 1e6, o.seconds))
                 .collect();
-            eprintln!("{}", row.join(" "));
+            eprintln!(
+                "[{i}/{}] {:.0} s {} {}",
+                cases.len(),
+                t0.elapsed().as_secs_f64(),
+                c.label,
+                row.join(" ")
+            );
+            (c.label.clone(), r)
         })
         .collect();
+    done.extend(fresh);
+    // REPORT_ONLY=1: the tables over the cases already in the CSV (a partial study says so)
+    let total_cases = cases.len();
+    let (cases, results): (Vec<families::Case>, Vec<Vec<Outcome>>) = cases
+        .into_iter()
+        .filter_map(|c| {
+            let r = done.remove(&c.label)?;
+            Some((c, r))
+        })
+        .unzip();
+    if cases.len() < total_cases {
+        println!(
+            "PARTIAL STUDY: {} of {total_cases} cases solved (the first ones in the interleaved order)",
+            cases.len()
+        );
+    }
     let wall = t0.elapsed().as_secs_f64();
     let best: Vec<Option<f64>> = results
         .iter()
@@ -97,28 +217,13 @@ fn main() {
         .collect();
     let n_feasible = best.iter().filter(|b| b.is_some()).count();
     println!(
-        "{} cases ({} with a feasible point in some configuration), configs {:?}, wall {:.0} s on {} threads",
+        "{} cases ({} with a feasible point in some configuration), configs {:?}, wall {:.0} s on {} threads (this run; the times per case are one thread's CPU seconds)",
         cases.len(),
         n_feasible,
         configs,
         wall,
         rayon::current_num_threads()
     );
-    if let Ok(path) = std::env::var("STUDY_CSV") {
-        let mut text = String::from("case,family");
-        for n in &configs {
-            text += &format!(",c0_{n},s_{n}");
-        }
-        text += "\n";
-        for (c, r) in cases.iter().zip(&results) {
-            text += &format!("{},{}", c.label, c.family);
-            for o in r {
-                text += &format!(",{},{:.4}", o.c0, o.seconds);
-            }
-            text += "\n";
-        }
-        std::fs::write(&path, text).expect("write STUDY_CSV");
-    }
     let within = |i: usize, filter: &dyn Fn(usize) -> bool| {
         let idx: Vec<usize> = (0..cases.len())
             .filter(|&c| best[c].is_some() && filter(c))
