@@ -54,7 +54,9 @@ fn downlink_err(py: Python<'_>, e: dl::DownlinkError) -> PyErr {
         dl::DownlinkError::InvalidField { field, .. }
         | dl::DownlinkError::Dimension { field, .. } => input_error(py, field, e.to_string()),
         dl::DownlinkError::Parse(_) => input_error(py, "", e.to_string()),
-        dl::DownlinkError::Solver(_) => SolverError::new_err(e.to_string()),
+        dl::DownlinkError::Solver(_) | dl::DownlinkError::Stopped { .. } => {
+            SolverError::new_err(e.to_string())
+        }
     }
 }
 
@@ -117,13 +119,14 @@ impl Drop for WorkerGuard {
 /// Progress messages go to `progress` (a Python callable taking one `str`), called with the GIL
 /// on this thread. A pending signal (Ctrl-C) or an exception from `progress` ends the call:
 ///
-/// * with a `stop` flag (work that checks one: the coupled run, FEEL training), the flag is set
-///   and this thread waits, GIL released, until the worker has stopped (after the BCD block
-///   solve or the FEEL round in progress; a FEEL round is checkpointed atomically), then raises
-///   the exception. So no worker outlives the call and nothing is half-written. A second Ctrl-C
-///   during that wait raises at once and leaves the worker to finish stopping on its own.
-/// * without one (the downlink and platoon calls, which write no files), the exception is
-///   raised at once and the worker's result is dropped when it ends.
+/// * with a `stop` flag (work that checks one: the coupled run, FEEL training, the latency
+///   planner, the platoon simulation), the flag is set and this thread waits, GIL released,
+///   until the worker has stopped (after the BCD block solve, FEEL round, latency slot or NMPC
+///   step in progress; a FEEL round is checkpointed atomically), then raises the exception. So
+///   no worker outlives the call and nothing is half-written. A second Ctrl-C during that wait
+///   raises at once and leaves the worker to finish stopping on its own.
+/// * without one (a single slot solve, which is short), the exception is raised at once and
+///   the worker's result is dropped when it ends.
 fn run_blocking<T, F>(
     py: Python<'_>,
     progress: Option<&Bound<'_, PyAny>>,
@@ -438,8 +441,12 @@ fn latency<'py>(
     let settings = dl::SolverSettings::builder()
         .starts(starts.unwrap_or(dl::SolverSettings::default().starts))
         .build();
-    let out = run_blocking(py, None, None, move |_| {
-        dl::solve_latency(&slots, model_bits, dt, &settings).map(|sol| {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let out = run_blocking(py, None, Some(stop), move |_| {
+        let opts = dl::latency::LatencyOptions::default();
+        dl::latency::solve_latency_stoppable(&slots, model_bits, dt, &settings, &opts, &flag)
+            .map(|sol| {
             let json = dl::io::latency_json(&sol).to_string();
             let per_slot: Vec<Option<SolutionOut>> = sol
                 .slots
@@ -544,8 +551,11 @@ fn platoon_simulate(
         b = b.reproducible();
     }
     let settings = b.build().map_err(|e| platoon_err(py, e))?;
-    let out = run_blocking(py, None, None, move |_| {
-        pl::simulate(&s, &settings, None).map(|r| {
+    let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
+    let out = run_blocking(py, None, Some(stop), move |_| {
+        let mut solver = pl::closed_loop::make_solver(&settings);
+        pl::closed_loop::simulate_stoppable(&s, &settings, None, solver.as_mut(), &flag).map(|r| {
             (
                 pl::io::trajectory_csv(&r.trajectory),
                 pl::io::summary_json(&s, &settings, &r).to_string(),
@@ -738,9 +748,9 @@ fn feel_train(
     r.map_err(|f| failure_err(py, f))
 }
 
-/// Worker threads of long calls still running: 0 after a coupled run or FEEL training returned,
-/// also when it was interrupted (it stops its worker before raising). A downlink `latency` or
-/// `platoon_simulate` interrupted by Ctrl-C leaves its worker to finish in the background.
+/// Worker threads of long calls still running: 0 after a coupled run, FEEL training, downlink
+/// `latency` or `platoon_simulate` returned, also when it was interrupted (it stops its worker
+/// before raising).
 #[pyfunction]
 fn active_workers() -> usize {
     ACTIVE_WORKERS.load(Ordering::SeqCst)

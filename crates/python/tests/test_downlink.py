@@ -55,9 +55,13 @@ def test_shapes_and_from_scratch_rates(ula_case, scheme):
     iters = [r for r in sol.sca_log if r.get("record") != "start"]
     starts = [r for r in sol.sca_log if r.get("record") == "start"]
     assert iters and all("phase" in r for r in iters)
-    # one record per start: its name, iterations, status and C0
-    assert len(starts) == sol.starts_tried and all("status" in r and "start" in r for r in starts)
-    assert sol.starts_tried >= 1
+    # one record per start (its name, iterations, status and C0), and one per polish of a
+    # converged start, named after it (solve_slot polishes, as `rsma-iov downlink solve` does)
+    assert all("status" in r and "start" in r for r in starts)
+    tried = [r["start"] for r in starts if not r["start"].startswith("polish(")]
+    polished = [r["start"][len("polish("):-1] for r in starts if r["start"].startswith("polish(")]
+    assert len(tried) == sol.starts_tried and sol.starts_tried >= 1
+    assert polished and all(p in tried for p in polished), (tried, polished)
 
 
 def test_rsma_never_below_mulp_and_monotone_in_power(ula_case):
@@ -236,16 +240,12 @@ def test_ctrl_c_raises_keyboard_interrupt(ula_case):
             long_latency_call(ula_case)
     finally:
         timer.cancel()
+    # the planner checks a stop flag before every slot solve: the call returned only after its
+    # worker had stopped, so none is left running (before the flag, the worker went on solving
+    # the remaining slots in the background)
+    assert ri._native.active_workers() == 0
     # the module still works afterwards
     assert solve(ula_case, "mulp").feasible
-    # the latency planner has no stop flag: its worker finishes the solve in the background
-    # (discarding the result; it writes nothing) and then ends. Wait for it, so that it does
-    # not compete with the next tests and the worker counts they check start from zero.
-    for _ in range(6000):
-        if ri._native.active_workers() == 0:
-            break
-        time.sleep(0.05)
-    assert ri._native.active_workers() == 0
 
 
 # --- evaluate() on the user's own precoders: closed forms (eqs 6-9 and NOMA's SIC) ------------

@@ -29,6 +29,25 @@ def test_platoon_bad_input():
         ri.platoon.simulate("s1", vehicles=3, weather="snow")
 
 
+def test_ctrl_c_stops_a_platoon_simulation():
+    import _thread
+    import threading
+    import time
+
+    timer = threading.Timer(0.3, _thread.interrupt_main)
+    t0 = time.monotonic()
+    timer.start()
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            ri.platoon.simulate("s1", vehicles=6, steps=2000)  # minutes uninterrupted
+    finally:
+        timer.cancel()
+    # the closed loop checks a stop flag before every NMPC step: the call returned only after
+    # its worker had stopped, within a few steps of the Ctrl-C
+    assert ri._native.active_workers() == 0
+    assert time.monotonic() - t0 < 30.0
+
+
 def test_run_summary_and_config_errors():
     res = ri.run(config={"feel": {"enabled": False}, "scenario": {"vehicles": 3, "steps": 10},
                          "bcd": {"max_iterations": 1}, "downlink": {"schemes": ["mulp"]}})

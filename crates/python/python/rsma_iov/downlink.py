@@ -379,8 +379,8 @@ def latency(
 
     Raises:
         InputError: bad input; ``.field`` is ``slots[i].<name>`` as in the CLI's JSON.
-        KeyboardInterrupt: Ctrl-C during the solve (raised within 20 ms; the work still running
-            in the background is discarded, nothing is written).
+        KeyboardInterrupt: Ctrl-C during the solve: the planner stops before its next slot
+            solve (a stop flag), then this raises; nothing is written and no worker is left.
     """
     if len(slots) == 0:
         raise _bad("slots", "needs at least one slot")

@@ -70,7 +70,8 @@ def simulate(
     Raises:
         InputError: unknown scenario or weather, out-of-range sizes (``.field`` names it).
         SolverError: the simulation failed.
-        KeyboardInterrupt: on Ctrl-C.
+        KeyboardInterrupt: on Ctrl-C: the simulation stops before its next NMPC step (a stop
+            flag), then this raises; no worker is left.
     """
     csv, summary, scen = _native.platoon_simulate(
         scenario, int(vehicles), weather, steps, solver, horizon, bool(reproducible)
