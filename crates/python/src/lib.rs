@@ -253,21 +253,88 @@ fn settings(starts: Option<usize>) -> dl::SolverSettings {
     b.build()
 }
 
-/// (json text, common precoder (M,) or None, private precoders (K, M) or None) of a solution.
-type SolutionOut = (String, Option<Vec<C>>, Option<Vec<Vec<C>>>);
+/// The top-level fields of a solution's JSON that Python reads at once (the rest, e.g. the SCA
+/// log, is parsed from the JSON text only when asked for: parsing it was most of the call
+/// overhead of a millisecond slot).
+const EAGER_FIELDS: [&str; 12] = [
+    "scheme",
+    "status",
+    "feasible",
+    "multicast_bps",
+    "common_rate_bps",
+    "common_split_bps",
+    "private_bps",
+    "iterations",
+    "total_iterations",
+    "starts_tried",
+    "starts_feasible",
+    "solve_seconds",
+];
+
+/// A JSON value of [`EAGER_FIELDS`] (null, bool, number, string or a list of numbers).
+#[derive(Clone)]
+enum Eager {
+    None,
+    Bool(bool),
+    Int(u64),
+    Float(f64),
+    Str(String),
+    Floats(Vec<f64>),
+}
+
+fn eager(v: &serde_json::Value) -> Eager {
+    use serde_json::Value as V;
+    match v {
+        V::Bool(b) => Eager::Bool(*b),
+        V::Number(n) => match n.as_u64() {
+            Some(i) if !n.is_f64() => Eager::Int(i),
+            _ => n.as_f64().map_or(Eager::None, Eager::Float),
+        },
+        V::String(t) => Eager::Str(t.clone()),
+        V::Array(a) => Eager::Floats(a.iter().filter_map(|x| x.as_f64()).collect()),
+        V::Null | V::Object(_) => Eager::None,
+    }
+}
+
+/// (json text, its eager fields, common precoder (M,) or None, private precoders (K, M) or
+/// None) of a solution.
+type SolutionOut = (
+    String,
+    Vec<(&'static str, Eager)>,
+    Option<Vec<C>>,
+    Option<Vec<Vec<C>>>,
+);
 
 fn solution_out(sol: &dl::SlotSolution) -> SolutionOut {
-    let json = dl::io::solution_json(sol).to_string();
+    let doc = dl::io::solution_json(sol);
+    // taken from the document itself, so that they are the JSON's values exactly
+    let fields = EAGER_FIELDS
+        .iter()
+        .map(|&k| (k, doc.get(k).map_or(Eager::None, eager)))
+        .collect();
+    let json = doc.to_string();
     match (&sol.precoders, sol.feasible) {
-        (Some(p), true) => (json, p.common.clone(), Some(p.private.clone())),
-        _ => (json, None, None),
+        (Some(p), true) => (json, fields, p.common.clone(), Some(p.private.clone())),
+        _ => (json, fields, None, None),
     }
 }
 
 fn solution_py<'py>(py: Python<'py>, s: SolutionOut) -> PyResult<Bound<'py, PyDict>> {
-    let (json, common, private) = s;
+    let (json, fields, common, private) = s;
     let d = PyDict::new(py);
     d.set_item("json", json)?;
+    let f = PyDict::new(py);
+    for (k, v) in fields {
+        match v {
+            Eager::None => f.set_item(k, py.None())?,
+            Eager::Bool(b) => f.set_item(k, b)?,
+            Eager::Int(i) => f.set_item(k, i)?,
+            Eager::Float(x) => f.set_item(k, x)?,
+            Eager::Str(t) => f.set_item(k, t)?,
+            Eager::Floats(a) => f.set_item(k, PyArray1::from_vec(py, a))?,
+        }
+    }
+    d.set_item("fields", f)?;
     d.set_item("common_precoder", common.map(|c| PyArray1::from_vec(py, c)))?;
     let private = match private {
         Some(p) => {

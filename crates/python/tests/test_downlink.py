@@ -52,6 +52,15 @@ def test_shapes_and_from_scratch_rates(ula_case, scheme):
     assert rep.feasible
     assert rep.multicast_bps == pytest.approx(sol.multicast_bps, rel=1e-9)
     np.testing.assert_allclose(rep.private_bps, sol.private_bps, rtol=1e-9)
+    # the scalar fields (handed over without parsing the JSON) are the document's values
+    doc = sol.raw
+    assert sol.multicast_bps == doc["multicast_bps"] and sol.feasible == doc["feasible"]
+    assert sol.status.value == doc["status"] and sol.scheme == doc["scheme"]
+    for k in ("iterations", "total_iterations", "starts_tried", "starts_feasible", "solve_seconds"):
+        assert getattr(sol, k) == doc[k] and type(getattr(sol, k)) is type(doc[k]), k
+    assert np.array_equal(sol.private_bps, np.asarray(doc["private_bps"], dtype=float))
+    if doc["common_split_bps"] is not None:
+        assert np.array_equal(sol.common_split_bps, np.asarray(doc["common_split_bps"], dtype=float))
     iters = [r for r in sol.sca_log if r.get("record") != "start"]
     starts = [r for r in sol.sca_log if r.get("record") == "start"]
     assert iters and all("phase" in r for r in iters)

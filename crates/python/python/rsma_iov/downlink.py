@@ -9,6 +9,7 @@ follower, one column per LV antenna), precoders are in sqrt(W). The solver is th
 from __future__ import annotations
 
 import enum
+import functools
 import json
 from dataclasses import dataclass, field
 from typing import Any, List, Mapping, Optional, Sequence
@@ -116,6 +117,9 @@ class SlotSolution:
         iterations, total_iterations, starts_tried, starts_feasible: SCA counters.
         solve_seconds: wall-clock time of the solve inside Rust.
         raw: the full result document, exactly the JSON of ``rsma-iov downlink solve``.
+        json_text: that document as text (``raw`` and ``sca_log`` are parsed from it on first
+            access, which keeps the call overhead of a millisecond solve low).
+        feasible_flag: the document's ``feasible``; use :attr:`feasible`.
     """
 
     scheme: str
@@ -126,18 +130,34 @@ class SlotSolution:
     private_bps: Optional[np.ndarray]
     common_precoder: Optional[np.ndarray]
     private_precoders: Optional[np.ndarray]
-    sca_log: List[dict]
     iterations: int
     total_iterations: int
     starts_tried: int
     starts_feasible: int
     solve_seconds: float
-    raw: dict = field(repr=False)
+    feasible_flag: bool = field(repr=False)
+    json_text: str = field(repr=False)
+
+    @functools.cached_property
+    def raw(self) -> dict:
+        """The full result document, exactly the JSON of ``rsma-iov downlink solve`` (parsed
+        from ``json_text`` on first access)."""
+        return json.loads(self.json_text)
+
+    @functools.cached_property
+    def sca_log(self) -> List[dict]:
+        """Per SCA iteration of the winning start, then one record per start (see the class
+        docs); parsed on first access."""
+        doc = self.raw
+        log = list(doc.get("sca_log", []))
+        if "starts" in doc and isinstance(doc["starts"], list):
+            log = log + [dict(s, record="start") for s in doc["starts"]]
+        return log
 
     @property
     def feasible(self) -> bool:
         """True when every demand is met: the rates and precoders are a solution."""
-        return bool(self.raw.get("feasible")) and self.private_precoders is not None
+        return self.feasible_flag and self.private_precoders is not None
 
     @property
     def precoders(self) -> Optional[Precoders]:
@@ -148,27 +168,26 @@ class SlotSolution:
 
 
 def _solution(d: Mapping[str, Any]) -> SlotSolution:
-    doc = json.loads(d["json"])
+    # the scalar fields come from the native call (taken there from the same JSON document);
+    # the document itself is parsed only when `raw` or `sca_log` is read
+    f = d["fields"]
     arr = lambda v: None if v is None else np.asarray(v, dtype=float)  # noqa: E731
-    log = list(doc.get("sca_log", []))
-    if "starts" in doc and isinstance(doc["starts"], list):
-        log = log + [dict(s, record="start") for s in doc["starts"]]
     return SlotSolution(
-        scheme=doc["scheme"],
-        status=_status_of(doc),
-        multicast_bps=doc.get("multicast_bps"),
-        common_rate_bps=doc.get("common_rate_bps"),
-        common_split_bps=arr(doc.get("common_split_bps")),
-        private_bps=arr(doc.get("private_bps")),
+        scheme=f["scheme"],
+        status=_status_of(f),
+        multicast_bps=f.get("multicast_bps"),
+        common_rate_bps=f.get("common_rate_bps"),
+        common_split_bps=arr(f.get("common_split_bps")),
+        private_bps=arr(f.get("private_bps")),
         common_precoder=d["common_precoder"],
         private_precoders=d["private_precoders"],
-        sca_log=log,
-        iterations=int(doc.get("iterations", 0)),
-        total_iterations=int(doc.get("total_iterations", 0)),
-        starts_tried=int(doc.get("starts_tried", 0)),
-        starts_feasible=int(doc.get("starts_feasible", 0)),
-        solve_seconds=float(doc.get("solve_seconds", 0.0)),
-        raw=doc,
+        iterations=int(f.get("iterations") or 0),
+        total_iterations=int(f.get("total_iterations") or 0),
+        starts_tried=int(f.get("starts_tried") or 0),
+        starts_feasible=int(f.get("starts_feasible") or 0),
+        solve_seconds=float(f.get("solve_seconds") or 0.0),
+        feasible_flag=bool(f.get("feasible")),
+        json_text=d["json"],
     )
 
 
