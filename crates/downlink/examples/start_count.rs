@@ -6,9 +6,10 @@
 //! Environment: `STARTS` (default "1,2,4,8,16,64"), `FAMILY_SIZES` (default "10,10,10,12,60":
 //! platoon geometries (x2 schemes), Rayleigh cases, lane cases, merging slots, random mix, and
 //! optionally small random cases),
-//! `STUDY_CSV` (the per-case CSV, default `target/start_count.csv`: one row per case, appended
-//! as each case finishes, so a stopped study resumes where it stopped; rows of another
-//! configuration list are not reused), RAYON_NUM_THREADS (cases run in parallel, each solve on
+//! `STUDY_CSV` (the per-case CSV, default `bench/studies/start_count.csv`, committed: one row
+//! per case, appended as each case finishes, so a stopped study resumes where it stopped, also
+//! in a later session; rows of another configuration list, or written by a solver whose
+//! fingerprint differs, are not reused), RAYON_NUM_THREADS (cases run in parallel, each solve on
 //! one thread), `REPORT_ONLY` (set: no solving, the tables over the rows already in the CSV,
 //! marked as a partial study when cases are missing).
 use std::collections::{BTreeMap, HashMap};
@@ -72,6 +73,38 @@ fn thread_cpu_s() -> Option<f64> {
     Some((utime + stime) / 100.0)
 }
 
+/// What the stored rows depend on besides the cases: the solver. Its fingerprint is the exact
+/// outcome (C0 bits, SCA iterations, start records) of three probe solves, one per scheme, so
+/// a change of the solver that changes results invalidates the stored rows.
+fn solver_fingerprint() -> String {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325; // FNV-1a
+    let mut eat = |bytes: &[u8]| {
+        for b in bytes {
+            h ^= *b as u64;
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for c in families::merging(12).iter().step_by(5).take(1) {
+        for scheme in [
+            rsma_downlink::Scheme::Rsma,
+            rsma_downlink::Scheme::Mulp,
+            rsma_downlink::Scheme::Noma,
+        ] {
+            let mut p = c.problem.clone();
+            p.scheme = scheme;
+            let s = SolverSettings::builder().starts(4).threads(1).build();
+            let sol = rsma_downlink::solve_slot(&p, &s).expect("probe case");
+            eat(&sol.multicast_bps.to_bits().to_le_bytes());
+            eat(&sol.total_iterations.to_le_bytes());
+            for l in &sol.start_log {
+                eat(l.start.as_bytes());
+                eat(&l.iterations.to_le_bytes());
+            }
+        }
+    }
+    format!("{h:016x}")
+}
+
 fn solve(c: &families::Case, n: usize) -> Outcome {
     let s = SolverSettings::builder().starts(n).threads(1).build();
     let t = Instant::now();
@@ -124,8 +157,9 @@ fn main() {
             }
         }
     }
-    let path = std::env::var("STUDY_CSV").unwrap_or_else(|_| "target/start_count.csv".into());
-    let mut header = String::from("case,family");
+    let path =
+        std::env::var("STUDY_CSV").unwrap_or_else(|_| "bench/studies/start_count.csv".into());
+    let mut header = format!("# solver fingerprint {}\ncase,family", solver_fingerprint());
     for n in &configs {
         header += &format!(",c0_{n},s_{n},converged_{n},rejects_{n}");
     }
@@ -133,7 +167,8 @@ fn main() {
     let mut done: HashMap<String, Vec<Outcome>> = HashMap::new();
     if let Ok(text) = std::fs::read_to_string(&path) {
         let mut lines = text.lines();
-        if lines.next() == Some(header.as_str()) {
+        let head: Vec<&str> = lines.by_ref().take(2).collect();
+        if head.join("\n") == header {
             for line in lines {
                 let f: Vec<&str> = line.split(',').collect();
                 let parsed: Option<Vec<Outcome>> = (0..configs.len())
