@@ -31,6 +31,10 @@ use crate::settings::{RateCone, SolverSettings};
 use crate::status::{ScaStage, ScaStatus};
 
 const BIG: f64 = 1e3;
+/// Largest smallest-demand slack (bit/s/Hz) the feasibility phase aims for: any t >= 0 ends
+/// the phase, so the cap leaves its iteration count unchanged and keeps the subproblem's
+/// optimum near the current point (docs/model/downlink.md, "Feasibility phase").
+const FEASIBILITY_SLACK_CAP: f64 = 1.0;
 const LN2: f64 = std::f64::consts::LN_2;
 /// Floor of the per-stream scaling amplitude (normalised units, power budget 1).
 const AMP_FLOOR: f64 = 1e-4;
@@ -140,6 +144,14 @@ impl Structure {
         1 + self.n_split() + self.n_streams * (1 + 2 * self.basis.r) + 2 * l
     }
     fn n_vars(&self) -> usize {
+        self.link_base(self.links.len()) + usize::from(self.has_split())
+    }
+    /// RS only: the total common rate D = C0 + sum_j C_j, carried by one variable so that each
+    /// of the K common-rate rows (19b) has two nonzeros (D <= alpha^c_u) and one row alone
+    /// holds the splits (C0 + sum_j C_j <= D). Written with the sum in every row, the K dense
+    /// rows tied every user's common link to every split and Clarabel's factorisation took
+    /// 3.5x longer per interior-point iteration at K = 16, M = 16 (16.7 vs 4.7 ms).
+    fn total_common(&self) -> usize {
         self.link_base(self.links.len())
     }
     /// Index of the private stream of user u.
@@ -315,12 +327,25 @@ fn build(
     let p2 = phase != Phase::Feasibility;
     // C0 >= 0 (19e) in phase 2; NOMA's C0 is the (free) smallest slack. Minimum power:
     // C0 >= 0 at no cost, so that the rate rows read "demand met" (C0 = 0 is optimal).
-    let r = t.row(if min_power || (p2 && st.scheme != Scheme::Noma) {
-        0.0
+    // RS/MU-LP phase 1: the same row (same sparsity pattern) reads t <= FEASIBILITY_SLACK_CAP
+    // instead. Phase 1 only has to reach t >= 0; uncapped it pushed the slack as far as the
+    // power allows, and from a point that misses a demand by a hair (a neighbour slot's
+    // optimum, whose private streams carry ~1e-8 of the power) Clarabel stopped with
+    // InsufficientProgress. (The cap as an extra row, inert in phase 2 as C0 <= 1e3, raised
+    // Clarabel's iterations from 12 to 18 per subproblem at K = 4; NOMA's objective runs never
+    // enter phase 1 and keep their rows unchanged: their local optima moved by up to 17% of C0
+    // on a three-lane study case with that extra row.)
+    if phase == Phase::Feasibility && st.scheme != Scheme::Noma {
+        let r = t.row(FEASIBILITY_SLACK_CAP);
+        t.push(r, obj, 1.0);
     } else {
-        BIG
-    });
-    t.push(r, obj, -1.0);
+        let r = t.row(if min_power || (p2 && st.scheme != Scheme::Noma) {
+            0.0
+        } else {
+            BIG
+        });
+        t.push(r, obj, -1.0);
+    }
     if st.has_split() {
         for u in 0..k {
             let r = t.row(0.0); // C_k >= 0 (19e)
@@ -366,15 +391,23 @@ fn build(
     // rate rows (19b, 19d / 23a, 26a)
     match st.scheme {
         Scheme::Rsma | Scheme::Mulp => {
-            for u in 0..k {
-                // C0 + sum_j C_j <= alpha^c_u
+            // C0 + sum_j C_j <= alpha^c_u (19b) for every u; RS: as C0 + sum_j C_j <= D and
+            // D <= alpha^c_u (see `Structure::total_common`)
+            let common_lhs = if st.has_split() {
                 let r = t.row(0.0);
                 t.push(r, obj, if p2 { 1.0 } else { 0.0 });
-                if st.has_split() {
-                    for j in 0..k {
-                        t.push(r, split(j), 1.0);
-                    }
+                for j in 0..k {
+                    t.push(r, split(j), 1.0);
                 }
+                let d = st.total_common();
+                t.push(r, d, -1.0);
+                (d, 1.0)
+            } else {
+                (obj, if p2 { 1.0 } else { 0.0 })
+            };
+            for u in 0..k {
+                let r = t.row(0.0);
+                t.push(r, common_lhs.0, common_lhs.1);
                 t.push(r, alpha(u), -1.0);
             }
             for u in 0..k {
@@ -709,6 +742,18 @@ fn into_budget(mut q: Vec<Vec<C>>) -> Vec<Vec<C>> {
 /// falls back to 1 after a failed one (4, 8, 16 and 64 measured alike on the study cases).
 const EXTRAPOLATION_MAX: f64 = 8.0;
 
+/// Fractions of the way from the current point to phase 1's feasible point that are tried
+/// (each judged from scratch; the full step is the fallback).
+const FEASIBILITY_BLENDS: [f64; 6] = [1.0 / 64.0, 1.0 / 32.0, 1.0 / 16.0, 0.125, 0.25, 0.5];
+
+/// `a + lambda (b - a)`, per stream.
+fn blend(a: &[Vec<C>], b: &[Vec<C>], lambda: f64) -> Vec<Vec<C>> {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| x.iter().zip(y).map(|(p, r)| p + (r - p) * lambda).collect())
+        .collect()
+}
+
 /// `q + beta (q - prev)`, scaled into the power budget.
 fn extrapolate(prev: &[Vec<C>], q: &[Vec<C>], beta: f64) -> Vec<Vec<C>> {
     into_budget(
@@ -817,11 +862,7 @@ fn run_inner(
         // between two points: the SCA stays monotone and every iterate feasible).
         if status_ok(status) && phase != Phase::Feasibility && !judged.3 {
             for lambda in [0.5, 0.25, 0.125, 0.0625] {
-                let qb: Vec<Vec<C>> = q
-                    .iter()
-                    .zip(&qn)
-                    .map(|(a, b)| a.iter().zip(b).map(|(x, y)| x + (y - x) * lambda).collect())
-                    .collect();
+                let qb = blend(&q, &qn, lambda);
                 let jb = judge(&qb);
                 if jb.3 && jb.2 > value {
                     qn = qb;
@@ -856,12 +897,29 @@ fn run_inner(
                     value: slack,
                 });
                 let prev = value;
-                q = qn;
                 if feasn {
+                    // The subproblem's point meets the demands; so may a point between it
+                    // and the current one, closer to where the start was heading. Phase 1's
+                    // optimum is a whole face (any t >= 0 will do) and the interior-point
+                    // method returns its centre, which can give up much of the start's
+                    // value: from a neighbour slot's optimum missing a demand by a hair, C0
+                    // fell 5% and phase 2 needed 5 iterations to climb back. Keep the best
+                    // (by phase 2's score, from scratch) feasible blend.
+                    let mut best = (score(&qn, c0n), qn.clone());
+                    for lambda in FEASIBILITY_BLENDS {
+                        let qb = blend(&q, &qn, lambda);
+                        let (c0b, feas_b) = point_objective(st, np, &qb, margin);
+                        let vb = score(&qb, c0b);
+                        if feas_b && vb > best.0 {
+                            best = (vb, qb);
+                        }
+                    }
+                    q = best.1;
                     phase = goal;
-                    value = score(&q, c0n);
+                    value = best.0;
                     log.push(IterationLog { phase: 2, value });
                 } else {
+                    q = qn;
                     value = slack;
                     if (slack - prev).abs() <= settings.tolerance * slack.abs().max(1.0) {
                         // converged without reaching feasibility

@@ -1140,3 +1140,66 @@ fn a_stop_flag_ends_the_latency_planner_with_stopped() {
         other => panic!("expected Stopped, got {:?}", other.map(|s| s.latency_slots)),
     }
 }
+
+#[test]
+fn a_start_missing_a_demand_by_a_hair_keeps_its_value() {
+    // The latency planner warm-starts a slot from its neighbour's optimum, where the private
+    // demands are tight; after the channel drifts, that point misses a demand by a hair and
+    // the SCA begins in phase 1 (feasibility). Phase 1 keeps the best feasible blend between
+    // the start and its subproblem's point (docs/model/downlink.md, "Feasibility phase"), so
+    // C0 stays at the optimum and phase 2 converges at once. Before, the interior-point
+    // method's central point of phase 1's optimal face was taken, which gave up several per
+    // cent of C0 and cost phase 2 extra iterations (at K = 16 the uncapped phase 1 also ended
+    // in InsufficientProgress and the slot fell back to its cold starts).
+    let h = platoon(
+        ChannelModel::Rician {
+            mu: 2.0,
+            k_factor: 5.0,
+        },
+        4,
+    );
+    // (MU-LP: an RS point whose private rate falls short can hand the gap to the common
+    // stream's split, and NOMA's objective phase needs no feasible start)
+    for scheme in [Scheme::Mulp] {
+        let p0 = SlotProblem::new(scheme, B, N0, P, h.clone(), vec![2e6; 4]);
+        let start = solve_slot(&p0, &SolverSettings::default())
+            .unwrap()
+            .precoders
+            .unwrap();
+        // user 0 now asks 0.01% more than that point gives it: the start misses its demand
+        let given = rates::evaluate(&p0, &start).unwrap().private_bps[0];
+        let mut rth = vec![2e6_f64; 4];
+        rth[0] = rth[0].max(given) * (1.0 + 1e-4);
+        let p = SlotProblem::new(scheme, B, N0, P, h.clone(), rth);
+        let opt = solve_slot(&p, &SolverSettings::default()).unwrap();
+        assert!(opt.feasible && opt.status == ScaStatus::Converged);
+        let warm = rsma_downlink::solve_slot_with_starts(
+            &p,
+            &SolverSettings::builder().starts(0).build(),
+            &[start],
+        )
+        .unwrap();
+        let first = &warm.start_log[0];
+        assert_eq!(first.start, "warm[0]", "{scheme:?}");
+        assert_eq!(first.status, ScaStatus::Converged, "{scheme:?}");
+        assert_eq!(
+            warm.log[0].phase, 1,
+            "{scheme:?}: the start must miss a demand"
+        );
+        assert!(
+            warm.multicast_bps >= opt.multicast_bps * (1.0 - 1e-5),
+            "{scheme:?}: {} vs the optimum {}",
+            warm.multicast_bps,
+            opt.multicast_bps
+        );
+        // after phase 1: the blend's C0 is within 1e-3 of the optimum's
+        let after_phase_1 = warm.log[1].value;
+        let opt_value = opt.log.last().unwrap().value;
+        assert!(
+            after_phase_1 >= opt_value * (1.0 - 1e-3),
+            "{scheme:?}: phase 1 gave up C0: {after_phase_1} vs {opt_value} ({:?})",
+            warm.log
+        );
+        assert!(first.iterations <= 4, "{scheme:?}: {:?}", warm.log);
+    }
+}
