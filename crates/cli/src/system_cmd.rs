@@ -133,15 +133,10 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         rsma_system::feel::check_data(&config).map_err(anyhow::Error::msg)?;
         // A checkpoint the FEEL stage could not resume is dealt with now, not after the BCD.
         let training = args.out.join("feel_training");
-        match rsma_system::feel::check_checkpoint(&config, &training).map_err(anyhow::Error::msg)? {
+        match rsma_system::feel::prepare_checkpoint(&config, &training)
+            .map_err(anyhow::Error::msg)?
+        {
             rsma_system::feel::CheckpointState::Stale(why) => {
-                for f in ["checkpoint.bin", "metrics.csv"] {
-                    let p = training.join(f);
-                    if p.exists() {
-                        std::fs::remove_file(&p)
-                            .with_context(|| format!("cannot remove {}", p.display()))?;
-                    }
-                }
                 eprintln!("note: {why}; removed it, FEEL training starts afresh");
             }
             rsma_system::feel::CheckpointState::Resumable { round } => {

@@ -333,15 +333,7 @@ impl FedTrainer {
                         let mut local = self.model().clone().load_params(&global, &self.device);
                         let mut sum = 0.0;
                         for j in 0..steps {
-                            let idx = batch_indices(
-                                &self.shards[k],
-                                self.config.seed,
-                                k,
-                                n * steps + j,
-                                self.config.batch_size,
-                            );
-                            let (x, y) = batch_tensors(&self.train, &idx, &self.device);
-                            let (loss, g) = local.loss_and_grad(x, y);
+                            let (loss, g) = self.local_gradient_of(&local, k, n * steps + j);
                             sum += loss;
                             local = local.sgd_step(&g, lr, &self.device);
                         }

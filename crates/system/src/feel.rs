@@ -238,6 +238,25 @@ pub enum CheckpointState {
     Stale(String),
 }
 
+/// [`check_checkpoint`], and what a run then does: a stale checkpoint and its metrics are
+/// removed, so that the training starts afresh (a run never trains on from another
+/// configuration's rounds). `rsma-iov run` and Python's `ri.run` call this before their BCD;
+/// the caller says why from the returned state.
+pub fn prepare_checkpoint(config: &crate::Config, dir: &Path) -> Result<CheckpointState, String> {
+    use rsma_learning as ln;
+    let state = check_checkpoint(config, dir)?;
+    if let CheckpointState::Stale(_) = state {
+        for f in [ln::run::CHECKPOINT_FILE, ln::run::METRICS_FILE] {
+            let p = dir.join(f);
+            if p.exists() {
+                std::fs::remove_file(&p)
+                    .map_err(|e| format!("cannot remove {}: {e}", p.display()))?;
+            }
+        }
+    }
+    Ok(state)
+}
+
 /// Checks, before any other work of a run, what the checkpoint in `dir` is for this run: so
 /// that a run whose FEEL stage would refuse its checkpoint says so before its BCD. A
 /// checkpoint that cannot be read, or a diverged run of the same settings (which would diverge

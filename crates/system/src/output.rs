@@ -575,19 +575,7 @@ pub fn report_md(run: &CoupledRun, feel: Option<&FeelCurves>, files: &[PathBuf])
     for s in &run.schemes {
         let rows = crate::run::link_budget(c, &s.plan);
         if let Some(b) = crate::run::LinkBudgetSummary::of(c.downlink.channel_str(), &rows) {
-            let states: Vec<String> = b.states.iter().map(|(k, n)| format!("{k} {n}")).collect();
-            let _ = writeln!(
-                r,
-                "| {} | `{}` | {:.1} / {:.1} / {:.1} dB | {:.1} dB | {:.1} dB | {} |",
-                s.scheme.label(),
-                b.channel,
-                b.snr_db_min,
-                b.snr_db_mean,
-                b.snr_db_max,
-                b.loss_db_mean,
-                b.paper_snr_db_mean,
-                states.join(", ")
-            );
+            let _ = writeln!(r, "| {} | {} |", s.scheme.label(), b.table_cells(" dB"));
         }
     }
 

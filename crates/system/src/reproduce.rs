@@ -1262,21 +1262,7 @@ fn v2v_report(
     for d in paper.get("fig3_s1").into_iter().chain(v2v.values()) {
         for (s, x) in &d.schemes {
             if let Some(b) = &x.link_budget {
-                let states: Vec<String> =
-                    b.states.iter().map(|(k, n)| format!("{k} {n}")).collect();
-                let _ = writeln!(
-                    r,
-                    "| {} | {} | `{}` | {:.1} / {:.1} / {:.1} | {:.1} | {:.1} | {} |",
-                    d.title,
-                    s.label(),
-                    b.channel,
-                    b.snr_db_min,
-                    b.snr_db_mean,
-                    b.snr_db_max,
-                    b.loss_db_mean,
-                    b.paper_snr_db_mean,
-                    states.join(", ")
-                );
+                let _ = writeln!(r, "| {} | {} | {} |", d.title, s.label(), b.table_cells(""));
                 if b.channel != "paper" {
                     gaps.push(b.snr_db_mean - b.paper_snr_db_mean);
                 }

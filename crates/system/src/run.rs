@@ -808,6 +808,27 @@ pub struct LinkBudgetSummary {
 }
 
 impl LinkBudgetSummary {
+    /// The summary's cells of a Markdown table row (channel, SNR min / mean / max, mean loss,
+    /// eq-13 mean SNR, link states), each number followed by `unit` (" dB", or "" when the
+    /// header carries the unit).
+    pub fn table_cells(&self, unit: &str) -> String {
+        let states: Vec<String> = self
+            .states
+            .iter()
+            .map(|(k, n)| format!("{k} {n}"))
+            .collect();
+        format!(
+            "`{}` | {:.1} / {:.1} / {:.1}{unit} | {:.1}{unit} | {:.1}{unit} | {}",
+            self.channel,
+            self.snr_db_min,
+            self.snr_db_mean,
+            self.snr_db_max,
+            self.loss_db_mean,
+            self.paper_snr_db_mean,
+            states.join(", ")
+        )
+    }
+
     /// `None` for an empty plan.
     pub fn of(channel: &'static str, rows: &[Vec<LinkBudgetRow>]) -> Option<Self> {
         let all: Vec<&LinkBudgetRow> = rows.iter().flatten().collect();
@@ -1048,5 +1069,35 @@ mod v2v_tests {
             // noise: -174 + 9 dB NF
             assert!((problems[j].noise_psd_dbm_hz - (-165.0)).abs() < 1e-12);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::LinkBudgetSummary;
+
+    #[test]
+    fn link_budget_cells_carry_the_unit_only_when_asked() {
+        // one formatter serves the run report (" dB" in every cell) and the reproduction
+        // report (unit in the header)
+        let b = LinkBudgetSummary {
+            channel: "3gpp-highway".into(),
+            snr_db_min: 20.04,
+            snr_db_mean: 45.26,
+            snr_db_max: 71.0,
+            loss_db_mean: 77.66,
+            paper_snr_db_mean: 80.2,
+            states: [("LOS".to_string(), 136), ("NLOSv".to_string(), 164)]
+                .into_iter()
+                .collect(),
+        };
+        assert_eq!(
+            b.table_cells(" dB"),
+            "`3gpp-highway` | 20.0 / 45.3 / 71.0 dB | 77.7 dB | 80.2 dB | LOS 136, NLOSv 164"
+        );
+        assert_eq!(
+            b.table_cells(""),
+            "`3gpp-highway` | 20.0 / 45.3 / 71.0 | 77.7 | 80.2 | LOS 136, NLOSv 164"
+        );
     }
 }
