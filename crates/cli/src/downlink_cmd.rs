@@ -19,8 +19,8 @@ pub enum DownlinkCommand {
         output: Option<PathBuf>,
         /// Cold starts of the multi-start SCA: the scheme's deterministic recipes, then seeded
         /// random starts; the starts of N are a prefix of those of N + 1, so C0 never falls
-        /// as N grows.
-        #[arg(long, default_value_t = SolverSettings::default().starts)]
+        /// as N grows. The default is the start-count study's (docs/design/downlink.md).
+        #[arg(long, default_value_t = rsma_downlink::settings::STANDALONE_STARTS)]
         starts: usize,
         /// SCA iteration cap per start (Algorithm 2's N).
         #[arg(long, default_value_t = SolverSettings::default().max_sca_iterations)]

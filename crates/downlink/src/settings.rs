@@ -26,6 +26,12 @@ impl RateCone {
     }
 }
 
+/// Cold starts of a stand-alone slot solve (`rsma-iov downlink solve`, Python `solve_slot`):
+/// the smallest count that put at least 98% of the start-count study's feasible cases within
+/// 0.1% of the best C0 any configuration found (8 starts: 100% of 68, worst gap 0.057%; 2
+/// starts: 80.9%; docs/design/downlink.md, "How many starts").
+pub const STANDALONE_STARTS: usize = 8;
+
 /// Settings of the SCA solver. Build with [`SolverSettings::builder`] or use `default()`.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SolverSettings {
@@ -40,7 +46,9 @@ pub struct SolverSettings {
     /// infeasible, demands near capacity) need 30-60% fewer SCA iterations.
     pub extrapolation: bool,
     /// Number of deterministic cold starts (see [`crate::starts`]). 0 is allowed only with
-    /// warm starts ([`crate::solve_slot_with_starts`]); `solve_slot` uses at least 1.
+    /// warm starts ([`crate::solve_slot_with_starts`]); `solve_slot` uses at least 1. The
+    /// default 2 is the per-slot budget of the latency planner and the coupled system (whose
+    /// slots are also warm-started); stand-alone solves default to [`STANDALONE_STARTS`].
     pub starts: usize,
     /// RS only: also start from the best MU-LP solution (C_k = 0), which guarantees RS >= MU-LP.
     /// It counts as one of RS's `starts` (RS then adds `starts - 1` cold starts, the first of
