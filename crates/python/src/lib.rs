@@ -245,12 +245,12 @@ fn slot_problem(
 }
 
 fn settings(starts: Option<usize>) -> dl::SolverSettings {
-    // the same settings as `rsma-iov downlink solve`: default starts, the polish, rayon's pool
-    let mut b = dl::SolverSettings::builder().threads(0).polish(true);
-    if let Some(s) = starts {
-        b = b.starts(s);
-    }
-    b.build()
+    // the same settings as `rsma-iov downlink solve`: its default starts, the polish, rayon's pool
+    dl::SolverSettings::builder()
+        .threads(0)
+        .polish(true)
+        .starts(starts.unwrap_or(dl::settings::STANDALONE_STARTS))
+        .build()
 }
 
 /// The top-level fields of a solution's JSON that Python reads at once (the rest, e.g. the SCA
@@ -739,9 +739,31 @@ fn run(
             "feel.enabled = true trains the CNN with checkpoints: pass out=DIR, or set feel.enabled = false".into(),
         ));
     }
-    if config.feel.enabled {
-        // before the BCD, not after it, as the CLI does
+    let started = std::time::SystemTime::now();
+    // as `rsma-iov run`: every path and the FEEL data and checkpoint are checked before the BCD
+    if let Some(dir) = &out {
+        sys::output::prepare_out_dir(dir).map_err(|e| input_error(py, "out", e.to_string()))?;
+    }
+    if let (true, Some(dir)) = (config.feel.enabled, &out) {
         sys::feel::check_data(&config).map_err(|e| input_error(py, "feel.data", e))?;
+        let training = dir.join("feel_training");
+        match sys::feel::prepare_checkpoint(&config, &training)
+            .map_err(|e| input_error(py, "out", e))?
+        {
+            sys::feel::CheckpointState::Stale(why) => {
+                let msg = std::ffi::CString::new(format!(
+                    "{why}; removed it, FEEL training starts afresh"
+                ))
+                .unwrap_or_default();
+                PyErr::warn(
+                    py,
+                    py.get_type::<pyo3::exceptions::PyUserWarning>().as_any(),
+                    &msg,
+                    1,
+                )?;
+            }
+            sys::feel::CheckpointState::Resumable { .. } | sys::feel::CheckpointState::Absent => {}
+        }
     }
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
@@ -774,12 +796,25 @@ fn run(
         if p.stop_requested() {
             return Err(sys::run::SystemError::Stopped.into());
         }
+        // the CLI's provenance record (the command line is the Python interpreter's)
+        let provenance = sys::output::Provenance {
+            version: env!("CARGO_PKG_VERSION").to_string(),
+            git_commit: None,
+            command_line: std::env::args().collect(),
+            config_digest: sys::output::config_digest(&config),
+            start_time: sys::output::rfc3339(started),
+            end_time: sys::output::rfc3339(std::time::SystemTime::now()),
+        };
         if let Some(dir) = &out {
-            sys::output::write_run(&run, feel.as_ref(), dir)
-                .map_err(|e| Failure::Other(e.to_string()))?;
+            let files =
+                sys::output::write_run_with(&run, feel.as_ref(), dir, Some(provenance.clone()))
+                    .map_err(|e| Failure::Other(e.to_string()))?;
+            // an earlier run's files that this run does not write would pass for its own
+            sys::output::remove_stale(dir, &files).map_err(|e| Failure::Other(e.to_string()))?;
         }
-        serde_json::to_string(&sys::output::summary(&run, feel.as_ref()))
-            .map_err(|e| Failure::Other(e.to_string()))
+        let mut summary = sys::output::summary(&run, feel.as_ref());
+        summary.provenance = Some(provenance);
+        serde_json::to_string(&summary).map_err(|e| Failure::Other(e.to_string()))
     })?;
     r.map_err(|f| failure_err(py, f))
 }

@@ -114,3 +114,31 @@ def test_run_checks_the_feel_data_before_the_bcd(tmp_path):
         ri.run(config=cfg, out=tmp_path / "out", progress=lines.append)
     assert e.value.field == "feel.data" and "fetch-data" in str(e.value)
     assert lines == []  # failed before any solve
+
+
+def test_run_removes_a_stale_feel_checkpoint_before_the_bcd_and_records_provenance(tmp_path):
+    import json
+    import warnings
+
+    data = write_idx_dir(tmp_path / "idx", 120, 30)
+    feel = {"enabled": True, "data": str(data), "rounds": 2, "eval_every": 1,
+            "eval_images": 0, "lr": 0.1, "batch_size": 8}
+    out = tmp_path / "run"
+    ri.run(config=dict(QUICK, bcd={"max_iterations": 1}, feel=feel), out=out)
+    (out / "trajectory_noma.csv").write_text("an earlier run's file\n")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # the same settings: resumed, no warning
+        ri.run(config=dict(QUICK, bcd={"max_iterations": 1}, feel=feel), out=out)
+    assert not (out / "trajectory_noma.csv").exists()  # this run has no NOMA
+    # other settings (lr): the checkpoint is stale, removed before the BCD, with a warning
+    lines = []
+    with pytest.warns(UserWarning, match="starts afresh") as rec:
+        res = ri.run(config=dict(QUICK, bcd={"max_iterations": 1}, feel=dict(feel, lr=0.05)),
+                     out=out, progress=lines.append)
+    assert len(rec) == 1 and lines, (rec, lines)
+    rows = (out / "feel_training" / "metrics.csv").read_text().strip().splitlines()[1:]
+    assert len(rows) == 2, rows  # trained afresh: rounds 1 and 2 of the new settings
+    summary = json.loads((out / "summary.json").read_text())
+    p = summary["provenance"]
+    assert p["config_digest"] and p["start_time"] <= p["end_time"] and p["command_line"]
+    assert res["provenance"] == p

@@ -58,6 +58,11 @@ def run(
         path: a TOML configuration file instead of ``config`` (the file of ``--config``).
         out: output directory for the CSVs, figures and ``summary.json`` (as ``--out``); nothing
             is written when ``None``. Needed when ``feel.enabled`` is true (training checkpoints).
+            As with ``rsma-iov run``, before any solve: a FEEL checkpoint of other settings or
+            data in ``out/feel_training`` is removed with a ``UserWarning`` (the training
+            starts afresh; one of the same settings is resumed); after the run, files of an
+            earlier run that this one does not write are removed, and ``summary.json`` carries
+            a ``provenance`` record (version, command line, configuration digest, times).
         progress: callable receiving one progress line (``str``) at a time; default: the
             ``logging`` logger ``"rsma_iov"`` at INFO.
 

@@ -229,8 +229,9 @@ def solve_slot(
         noise_psd_dbm_hz: noise power spectral density N0 (dBm/Hz), e.g. -174.
         unicast_min_bps: (K,) unicast demands R_k^th (bit/s), or a scalar for all followers.
         csit_error: (K,) CSIT error variances (eq 12), or ``None`` for perfect CSIT.
-        starts: number of deterministic cold starts of the multi-start SCA (default: the
-            CLI's ``--starts`` default).
+        starts: number of cold starts of the multi-start SCA (default: 8, as
+            ``rsma-iov downlink solve``; the start-count study's smallest count with at least
+            98% of its cases within 0.1% of the best C0, docs/design/downlink.md).
 
     Returns:
         A :class:`SlotSolution`; ``status`` says whether the demands could be met.
@@ -391,7 +392,8 @@ def latency(
         scheme: the scheme of every slot.
         power_dbm, bandwidth_hz, noise_psd_dbm_hz, unicast_min_bps: defaults for slots that
             do not give their own.
-        starts: cold starts per slot (default as the CLI).
+        starts: cold starts of the first slot and of a warm slot's fallback (default 2, as
+            ``rsma-iov downlink latency``; the other slots start from their neighbour).
 
     Returns:
         A :class:`LatencyResult`.
