@@ -905,16 +905,15 @@ fn run_inner(
                     // value: from a neighbour slot's optimum missing a demand by a hair, C0
                     // fell 5% and phase 2 needed 5 iterations to climb back. Keep the best
                     // (by phase 2's score, from scratch) feasible blend.
-                    let mut best = (score(&qn, c0n), qn.clone());
+                    let mut best = (vn, None);
                     for lambda in FEASIBILITY_BLENDS {
                         let qb = blend(&q, &qn, lambda);
-                        let (c0b, feas_b) = point_objective(st, np, &qb, margin);
-                        let vb = score(&qb, c0b);
+                        let (_, feas_b, vb, _) = judge(&qb);
                         if feas_b && vb > best.0 {
-                            best = (vb, qb);
+                            best = (vb, Some(qb));
                         }
                     }
-                    q = best.1;
+                    q = best.1.unwrap_or(qn);
                     phase = goal;
                     value = best.0;
                     log.push(IterationLog { phase: 2, value });
